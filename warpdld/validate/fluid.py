@@ -194,22 +194,80 @@ def _lucy_transform(k: float, h: float) -> float:
     return float(np.trapezoid(4.0 * math.pi * r**2 * w * np.sinc(k * r / math.pi), r))
 
 
+def _virial_pressure(x, v, density, params, lengths) -> float:
+    """Mechanical pressure [k_BT/µm³] of a periodic snapshot (host, float64): kinetic Σ m v²/(3V) plus
+    the virial of the conservative SDPD pair forces, (1/3V) Σ_pairs (p_i/d_i² + p_j/d_j²) F(r) r².
+    Friction and noise add nothing on average at rest."""
+    from scipy.spatial import cKDTree
+
+    L = np.asarray(lengths, float)
+    h = params.cutoff
+    x = np.mod(np.asarray(x, float), L)
+    pairs = cKDTree(x, boxsize=L).query_pairs(h, output_type="ndarray")
+    d = np.mod(x[pairs[:, 0]] - x[pairs[:, 1]] + 0.5 * L, L) - 0.5 * L
+    r2 = (d * d).sum(1)
+    q = np.sqrt(r2) / h
+    F = 315.0 / (4.0 * np.pi * h**5) * (1.0 - q) ** 2  # Lucy
+    dens = np.asarray(density, float)
+    pt = (params.p0 * (dens / params.density_ref) ** params.alpha - params.b) / dens**2
+    volume = float(np.prod(L))
+    kinetic = params.mass * (np.asarray(v, float) ** 2).sum() / (3.0 * volume)
+    return kinetic + float(((pt[pairs[:, 0]] + pt[pairs[:, 1]]) * F * r2).sum() / (3.0 * volume))
+
+
+def _measured_equation_of_state(params, cells, device, quick: bool):
+    """P(ρ) of the particle system at rest at n (1 + ε), ε ∈ {−2 %, 0, +2 %}, same EOS constants and dt:
+    boxes thermalised for 2 τ, then the virial pressure averaged over snapshots. Returns
+    (c_T from the slope dP/dρ [µm/τ], its standard error, pressures, mean kernel densities)."""
+    strains = (-0.02, 0.0, 0.02)
+    t_run = 1.0 if quick else 4.0
+    pressures, errors, densities = [], [], []
+    for q, e in enumerate(strains):
+        pe = dataclasses.replace(params, number_density=params.number_density * (1.0 + e))
+        sim, L = _sim(cells, pe, device, seed=33 + q)
+        _thermalise(sim, int(2.0 / params.dt))
+        gap = max(1, int(round(0.05 / params.dt)))
+        series, dbar = [], []
+        for _ in range(int(t_run / (gap * params.dt))):
+            sim.run(gap)
+            dens = sim.state.particle_density.numpy()
+            series.append(_virial_pressure(sim.state.particle_x.numpy(), sim.state.particle_v.numpy(), dens,
+                                           params, L))
+            dbar.append(float(dens.mean()))
+        pressures.append(float(np.mean(series)))
+        errors.append(_block_stderr(series, blocks=5))
+        densities.append(float(np.mean(dbar)))
+    rho = params.mass * params.number_density * (1.0 + np.array(strains))
+    slope = float(np.polyfit(rho, pressures, 1)[0])
+    slope_err = math.hypot(errors[0], errors[2]) / (rho[2] - rho[0])
+    c = math.sqrt(slope)
+    return c, 0.5 * slope_err / c, pressures, densities
+
+
 @register("compressibility")
 def compressibility(device: str, quick: bool, **opts) -> list[Row]:
-    """Soft fluid (c = 20): (1) speed of a standing sound wave v_x = A sin(kx) from a damped-cosine
-    fit of its amplitude, against the isothermal EOS value c² = [p′(d̄) + k_BT]/m at the mean kernel
-    density d̄ (a mean-field value: it treats d̄ ∝ n, while d = W(0) + Σ_{j≠i} W grows more slowly
-    than n; with W(0)/d̄ ≈ 0.23 the ambiguity is ~10 % in c, hence the 12 % tolerance); (2) S(k) = ⟨|Σ e^{ik·x}|²⟩/N at the
-    smallest k along x, in a separate box started *without* the wave (the wave's energy, ~10³ k_BT,
-    would otherwise dominate the mode for many damping times), against the compressibility equation
-    S(0) = k_BT/(m c_T²) with the measured (isothermal) wave speed: fluctuations against response, a
-    check that fails when the long-wavelength modes are hotter than k_BT (the EOS value is reported). Finite k: the EOS acts on the kernel-smoothed density, so (mean field)
-    S(k) = 1/(1 + (m c²/k_BT − 1) Ŵ(k)²); each measured S(k) is mapped back to S(0) with it
-    (a 6 % correction at k h = 0.8)."""
+    """Soft fluid (c = 20 µm/τ design), three measurements of its compressibility:
+
+    1. the speed c_wave of a standing sound wave v_x = A sin(kx) (longest mode of a long box) from a
+       damped-cosine fit of its amplitude, c_wave = √(ω² + γ²)/k;
+    2. the equation of state the particles actually follow: the virial pressure P at n (1 ± 2 %)
+       (``_measured_equation_of_state``), c_T = √(dP/dρ). The wave is isothermal (the pair friction
+       thermostats it), so c_wave must equal c_T: row ``sound_speed_wave_vs_measured_eos``;
+    3. S(k) = ⟨|Σ e^{ik·x}|²⟩/N at the smallest k along x, in a box at rest, against the compressibility
+       equation S(0) = k_BT/(m c_T²) with the measured wave speed: fluctuations against response (a
+       check that fails when the long-wavelength modes are hotter than k_BT). The EOS acts on the
+       kernel-smoothed density, so (mean field) S(k) = 1/(1 + (m c²/k_BT − 1) Ŵ(k)²); each S(k) is
+       mapped back to S(0) with it (a 6 % correction at k h = 0.8).
+
+    The input EOS p = p0 (d/d0)^α − b is not the particles' P(ρ): its mean-field slope treats the
+    kernel density d as ∝ n, while d = W(0) + Σ_{j≠i} W grows more slowly than n (the self term
+    W(0) ≈ 0.23 d̄ does not grow at all) and the virial of the pair forces is not p(d̄). That value,
+    c_input_eos = √([p′(d̄) + k_BT]/m), is reported beside row 2 with the ratio c_T/c_input_eos;
+    ``fluid.sound_speed`` and every Ma the code reports use the input value (docs/fluid.md)."""
     from scipy.optimize import curve_fit
 
     params = make_params(eta=20.0, sound_speed=20.0)
-    cells = (24, 6, 6) if quick else (96, 16, 16)
+    cells = (48, 5, 5) if quick else (96, 16, 16)
     L = np.array(lattice_lengths(cells, params.number_density))
     k = 2.0 * math.pi / L[0]
     amp = 2.0
@@ -230,6 +288,8 @@ def compressibility(device: str, quick: bool, **opts) -> list[Row]:
                                              t, a, p0=(amp, 1.0, k * params.sound_speed, 0.0))
     c_wave = math.sqrt(omega**2 + gamma**2) / k
     c_eos = _eos_sound_speed(params, float(np.mean(dens)))
+    eos_cells = (12, 12, 12) if quick else (24, 24, 24)
+    c_t, c_t_err, pressures, eos_densities = _measured_equation_of_state(params, eos_cells, device, quick)
     # equilibrium density fluctuations, separate box at rest
     cells_s, modes, t_run = ((16, 5, 5), (1, 2), 20.0) if quick else ((64, 12, 12), (1, 2, 3), 200.0)
     sim_s, Ls = _sim(cells_s, params, device, seed=32)
@@ -253,14 +313,18 @@ def compressibility(device: str, quick: bool, **opts) -> list[Row]:
     s0 = params.kT / (params.mass * c_wave**2)  # compressibility equation with the measured c_T
     tol_s = 0.3 if quick else 0.15
     extra = dict(particles=n_part, dt=params.dt, mean_density=float(np.mean(dens)), c_design=params.sound_speed,
-                 seed=sim.seed)
+                 seed=sim.seed, wavelength_um=float(L[0]))
     return [
-        check("compressibility", "sound_speed_wave_vs_eos", c_wave, c_eos, "µm/τ", 0.12,
-              relative=True, damping_rate=float(gamma), **extra),
+        check("compressibility", "sound_speed_wave_vs_measured_eos", c_wave, c_t, "µm/τ", 0.08 if quick else 0.05,
+              relative=True, damping_rate=float(gamma), c_measured_eos_stderr=c_t_err,
+              c_input_eos=c_eos, measured_over_input_eos=c_t / c_eos,
+              eos_number_densities=[params.number_density * (1.0 + e) for e in (-0.02, 0.0, 0.02)],
+              eos_virial_pressures=pressures, eos_mean_kernel_densities=eos_densities,
+              eos_particles=int(np.prod(eos_cells)), **extra),
         check("compressibility", "structure_factor_small_k_vs_wave_speed", s0_meas, s0, "1", tol_s,
               relative=True, k_um=[float(v) for v in ks], s_k=sk.tolist(), kernel_transform=wk.tolist(),
               s0_per_k=s0_from_k.tolist(), stderr=_block_stderr(s0_series[:, 0]),
-              s0_from_eos=s0_eos, run_tau=t_run,
+              s0_from_input_eos=s0_eos, run_tau=t_run,
               particles_sk=n_s, dt=params.dt, seed=sim_s.seed),
     ]
 

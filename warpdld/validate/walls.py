@@ -25,6 +25,7 @@ meshes for ``tools/plot_flow.py``.
 """
 from __future__ import annotations
 
+import dataclasses
 import math
 import os
 import time
@@ -35,7 +36,7 @@ from ..analysis.flow import GridField, first_stream_width, flow_summary, gap_pro
 from ..builder import build
 from ..errors import InputError
 from ..scene import scene_from_dict, scene_to_dict
-from ..walls import FlowSampler
+from ..walls import FlowSampler, WallSettings
 from . import Row, check, register
 
 PAPER_TWO_BETA_UM = {2.4: 3.03, 3.6: 3.74}  # Chien et al. III.C, λ = 35 µm, G = 10 µm
@@ -53,14 +54,25 @@ def _scene(geometry: dict, fluid: dict, flow: dict, seed: int):
                             "output": {"flow_grid_um": 0.25, "fields": ["stats", "flow_field"]}})
 
 
+def _settings(scene, shear_gain: float):
+    """The builder's default wall settings with ``shear_gain`` (if ≥ 0) in place of the default gain."""
+    if shear_gain < 0.0:
+        return None
+    if shear_gain > 1.0:
+        raise InputError("--shear-gain", shear_gain, "a gain between 0 and 1")
+    lengths = scene.geometry.box_um if scene.geometry.kind == "plates" else None
+    base = WallSettings(patch_um=max(lengths)) if lengths else WallSettings()
+    return dataclasses.replace(base, shear_gain=float(shear_gain))
+
+
 def _run(scene, device, develop_steps: int, average_steps: int, grids, initial_flow: bool,
-         gap: bool = False):
+         gap: bool = False, settings: WallSettings | None = None):
     """Build and run: ``develop_steps`` steps, then ``average_steps`` while the samplers average, in
     _BLOCKS blocks. grids: {name: (lower, bin, dims)}, plus ``gap`` (Walls.gap_sampler) if asked.
     Returns (sim, walls, meta, samplers, {name: [raw per block]}, seconds)."""
     from ..simulation import Simulation
 
-    model, state, walls, meta = build(scene, device, initial_flow=initial_flow)
+    model, state, walls, meta = build(scene, device, initial_flow=initial_flow, settings=settings)
     sim = Simulation(model, state, meta["params"], device=device, seed=scene.run.seed)
     sim.walls = walls
     interval = walls.settings.sample_interval
@@ -123,9 +135,9 @@ def _poiseuille_fit(f: GridField, h: float, force: float, number_density: float)
 
 @register("poiseuille")
 def case_poiseuille(device: str, quick: bool, seed: int = 1, h5: str = "", number_density: float = 0.0,
-                    cutoff: float = 0.0, length: float = 0.0) -> list[Row]:
+                    cutoff: float = 0.0, length: float = 0.0, shear_gain: float = -1.0) -> list[Row]:
     """Options: ``number_density`` [µm⁻³], ``cutoff`` [µm], ``length`` (cube edge [µm]) override the
-    sizes of the quick/full versions (0: theirs)."""
+    sizes of the quick/full versions (0: theirs); ``shear_gain`` the adaptive shear gain (< 0: default)."""
     _check_h5(h5)
     lengths = (length,) * 3 if length else ((4.0, 4.0, 4.0) if quick else (10.0, 10.0, 10.0))
     n = number_density or 9.0
@@ -142,7 +154,8 @@ def case_poiseuille(device: str, quick: bool, seed: int = 1, h5: str = "", numbe
     develop, average = int(10 * tau1), int(60 * tau1)
     bin_z = 0.25
     grid = {"profile": ((0.0, 0.0, 0.0), (lengths[0], lengths[1], bin_z), (1, 1, int(round(h / bin_z))))}
-    sim, walls, meta, samplers, blocks, seconds = _run(scene, device, develop, average, grid, initial_flow=False)
+    sim, walls, meta, samplers, blocks, seconds = _run(scene, device, develop, average, grid, initial_flow=False,
+                                                       settings=_settings(scene, shear_gain))
     p, geometry = meta["params"], meta["geometry"]
     n_fluid = meta["fluid_count"] / geometry.fluid_volume_um3()
     fits = [_poiseuille_fit(samplers["profile"].field(raw=r), h, meta["body_force"], n_fluid)
@@ -157,8 +170,19 @@ def case_poiseuille(device: str, quick: bool, seed: int = 1, h5: str = "", numbe
     worst = float(density[near][np.argmax(np.abs(density[near] - 1.0))])
     inside = walls.count_inside(sim)
     report = walls.report(sim)
-    extra = {"device": str(sim.device), "quick": quick, "steps": develop + average, "seconds": round(seconds, 1),
-             "particles": meta["fluid_count"] + meta["wall_count"]}
+    # the bulk alone (farther than one cutoff from both walls, where no adaptive force acts): its
+    # curvature is the fluid's own viscosity, its extrapolation to z = 0, h the slip of the bulk flow
+    zc, uc = field.centres(2), field.velocity[0, 0, :, 0]
+    bulk = (zc > p.cutoff) & (zc < h - p.cutoff)
+    a_bulk, s_bulk = np.polyfit(zc[bulk] * (h - zc[bulk]), uc[bulk], 1)
+    extra = {"device": str(sim.device), "quick": quick, "cutoff_um": p.cutoff,
+             "viscosity_calibration": p.viscosity_calibration, "shear_gain": walls.settings.shear_gain,
+             "steps": develop + average, "seconds": round(seconds, 1),
+             "particles": meta["fluid_count"] + meta["wall_count"],
+             "eta_bulk_fit_over_input": n_fluid * meta["body_force"] / (2.0 * a_bulk) / p.eta,
+             "slip_bulk_fit_over_umax": s_bulk / u_max,
+             "u_over_umax": [round(float(v), 4) for v in uc / u_max],
+             "slip_blocks_over_umax": [round(float(f[2] / f[1]), 4) for f in fits]}
     if h5:
         _write_h5(h5, scene, meta, sim.step_count, {"flow_field": (field, False)},
                   {"eta_fit": eta_fit, "u_max": u_max, "slip": slip})
@@ -177,9 +201,10 @@ def case_poiseuille(device: str, quick: bool, seed: int = 1, h5: str = "", numbe
 
 @register("stream-width")
 def case_stream_width(device: str, quick: bool, row_shift: float = 2.4, seed: int = 1, steps: int = 0,
-                      h5: str = "", cutoff: float = 0.0) -> list[Row]:
+                      h5: str = "", cutoff: float = 0.0, shear_gain: float = -1.0) -> list[Row]:
     """2β at row shift ``row_shift`` [µm] (of the full-size cell); ``steps`` overrides the total,
-    ``cutoff`` [µm] the kernel cutoff (default 1 quick, 1.5 full)."""
+    ``cutoff`` [µm] the kernel cutoff (default 1 quick, 1.5 full), ``shear_gain`` the adaptive shear
+    gain (< 0: default)."""
     if not 0.0 < row_shift < 35.0:
         raise InputError("--row-shift", row_shift, "0 < Δλ < λ = 35 µm")
     _check_h5(h5)
@@ -206,7 +231,7 @@ def case_stream_width(device: str, quick: bool, row_shift: float = 2.4, seed: in
     grids = {"cell": ((0.0, 0.0, 0.0), (cell_bin, cell_bin, h / 10.0),
                       (int(round(lam / cell_bin)), int(round(lam / cell_bin)), 10))}
     sim, walls, meta, samplers, blocks, seconds = _run(scene, device, develop, average, grids, initial_flow=True,
-                                                       gap=True)
+                                                       gap=True, settings=_settings(scene, shear_gain))
     p, geometry, units = meta["params"], meta["geometry"], meta["units"]
     fraction = row_shift / 35.0
     two_beta_blocks = []
@@ -223,7 +248,8 @@ def case_stream_width(device: str, quick: bool, row_shift: float = 2.4, seed: in
     report = walls.report(sim)
     inglis = inglis_critical_diameter(gap, fraction)
     extra = {"device": str(sim.device), "quick": quick, "row_shift_um": row_shift, "cutoff_um": rc,
-             "viscosity_calibration": p.viscosity_calibration, "steps": develop + average,
+             "viscosity_calibration": p.viscosity_calibration, "shear_gain": walls.settings.shear_gain,
+             "two_beta_blocks_um": [round(v / scale, 4) for v in two_beta_blocks], "steps": develop + average,
              "seconds": round(seconds, 1), "particles": meta["fluid_count"] + meta["wall_count"],
              "inglis_two_beta_um": inglis / scale, "beta_um": summary["beta_um"] / scale,
              "u_max_um_s": summary["u_max"] * v_um_s, "U_ave_um_s": summary["U_ave"] * v_um_s,
