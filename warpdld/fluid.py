@@ -28,14 +28,16 @@ FRICTION_COURANT = 0.4
 #: b = 0 the large positive pressure orders the stiff fluid: it ages and crystallises (fcc) and the
 #: latent heat kept T_kin 2–6 % above k_BT (docs/fluid.md, "Temperature excess").
 BACKGROUND_PRESSURE_RATIO = 0.0
-#: Realised over nominal shear viscosity of the disordered fluid, by (kernel, particles per h³): the
+#: Realised over nominal shear viscosity of the fluid in steady shear, by (kernel, particles per h³): the
 #: pair-friction coefficients A, B follow from second moments with g(r) = 1, but this stiff fluid
-#: (c ≈ 160 thermal speeds) has a strong correlation hole and a configurational stress, so with the
-#: nominal A, B it flows with 1.15–1.21 η (reverse Poiseuille from an amorphous start after 2.5 τ,
-#: boxes of 576–1536 particles, shear rates 0.5–2.1 τ⁻¹, docs/fluid.md "Viscosity calibration").
-#: A and B are divided by this factor so that the measured viscosity is the input η. Configurations
-#: not measured get 1 (uncalibrated), which the parameter report says.
-VISCOSITY_CALIBRATION = {("lucy", 9.0): 1.18}
+#: (c ≈ 160 thermal speeds) has a strong correlation hole and a configurational stress, and it ages:
+#: a fresh amorphous packing flows with 1.12–1.21 × the nominal η, and after ~5 τ of shear it has
+#: settled at 1.42 × (reverse Poiseuille after 15 τ: 1.203 × the fresh-state calibration 1.18; plate
+#: channels over 5–36 τ: 1.16–1.20 ×, docs/fluid.md "Viscosity calibration"). A and B are divided by the
+#: steady-state factor, so that the measured viscosity of the sheared fluid is the input η (a fresh
+#: packing flows ~15 % thinner for its first few τ). Configurations not measured get 1 (uncalibrated),
+#: which the parameter report says.
+VISCOSITY_CALIBRATION = {("lucy", 9.0): 1.42}
 
 
 @dataclasses.dataclass(frozen=True)

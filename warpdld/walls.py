@@ -62,7 +62,7 @@ class WallSettings:
     min_samples: int = 20
     sample_interval: int = 0
     update_interval: int = 0
-    shear_gain: float = 0.05
+    shear_gain: float = 0.2
     density_gain: float = 0.0
     lateral_proportional: float = 2.0
     lateral_interval: int = 0

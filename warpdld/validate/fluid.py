@@ -92,10 +92,15 @@ def _block_stderr(series, blocks: int = 10) -> float:
     return float(a[:m].reshape(blocks, -1).mean(1).std(ddof=1) / math.sqrt(blocks))
 
 
+#: Shearing time [τ] before the reverse-Poiseuille profile is sampled, (full, quick): the fresh packing
+#: ages under shear and its viscosity settles after ~5 τ (``fluid.VISCOSITY_CALIBRATION``).
+STEADY_SHEAR_TAU = {False: 15.0, True: 8.0}
+
+
 @functools.lru_cache(maxsize=2)
-def _reverse_poiseuille(device: str, quick: bool):
-    """Reverse Poiseuille flow (force +f for y < Ly/2, −f above), started from rest and relaxed over
-    6 slowest-mode times τ₁ = ρ/(η k₁²) (profile error e^−6 ~ 0.2 %) before sampling. Returns the η
+def _reverse_poiseuille(device: str, quick: bool, u_max: float = 2.0, relax_tau: float = 0.0, width_cells: int = 0):
+    """Reverse Poiseuille flow (force +f for y < Ly/2, −f above), started from rest and sheared for
+    ``STEADY_SHEAR_TAU`` (≥ 6 slowest-mode times τ₁ = ρ/(η k₁²), profile error e^−6 ~ 0.2 %) before sampling. Returns the η
     of the parabola fit, the spin-vs-vorticity fit, the profiles, and the run's parameters.
 
     Spin: mean ω_z against ½(∇×v)_z = −½ ∂u/∂y of the *measured* profile, over the two high-shear
@@ -106,10 +111,11 @@ def _reverse_poiseuille(device: str, quick: bool):
     ½∇×v over the same bins is reported as well (noisier)."""
     params, _, _ = choose_parameters()
     cells, bins = ((6, 16, 6), 16) if quick else ((12, 48, 12), 48)
+    if width_cells:
+        cells = (width_cells, cells[1], width_cells)
     L = np.array(lattice_lengths(cells, params.number_density))
     half = 0.5 * L[1]
     n = params.number_density
-    u_max = 2.0  # [µm/τ], twice the thermal speed
     f = 8.0 * params.eta * u_max / (n * half**2)
 
     def shape(y):
@@ -118,9 +124,10 @@ def _reverse_poiseuille(device: str, quick: bool):
     sim, _ = _sim(cells, params, device, seed=21)
     sim.model.set_body_force((f, 0.0, 0.0), flip=True)
     tau = params.mass * n / (params.eta * (2.0 * math.pi / L[1]) ** 2)  # slowest mode
-    # 2.5 τ at least: the lattice start must have become amorphous (its global Q6 bond order falls
-    # from 0.24 to 0.02 by 2 τ); a lattice-memory fluid shears in layers, with a lower viscosity
-    relax = int(max(6.0 * tau, 2.5) / params.dt)
+    # the lattice start must first become amorphous (its global Q6 bond order falls from 0.24 to 0.02
+    # by 2 τ; a lattice-memory fluid shears in layers, with a lower viscosity), then age to the steady
+    # sheared state the calibration refers to
+    relax = int(max(6.0 * tau, relax_tau or STEADY_SHEAR_TAU[quick]) / params.dt)
     every = max(1, int(round(5e-4 / params.dt)))
     samples = int((0.3 if quick else 1.0) / (every * params.dt))
     sim.run(relax)
@@ -164,9 +171,13 @@ def _reverse_poiseuille(device: str, quick: bool):
 
 
 @register("viscosity")
-def viscosity(device: str, quick: bool, **opts) -> list[Row]:
-    """η fitted to the reverse-Poiseuille profile, against the input η."""
-    r = _reverse_poiseuille(device, quick)
+def viscosity(device: str, quick: bool, u_max: float = 2.0, relax_tau: float = 0.0, width_cells: int = 0,
+              **opts) -> list[Row]:
+    """η fitted to the reverse-Poiseuille profile, against the input η. Options: ``u_max`` [µm/τ] of the
+    profile (default 2, twice the thermal speed), ``relax_tau`` [τ] the least time sheared before
+    sampling (default ``STEADY_SHEAR_TAU``; at least 6 slowest-mode times), ``width_cells`` the box's
+    lattice cells along x and z (0: 6 quick, 12 full)."""
+    r = _reverse_poiseuille(device, quick, float(u_max), float(relax_tau), int(width_cells))
     return [check("viscosity", "shear_viscosity", r["eta"], r["params"].eta, "k_BT τ/µm³",
                   0.05 if quick else 0.03, relative=True, **r["info"])]
 

@@ -4,20 +4,20 @@ Both start from the builder's equilibrated particles; τ₁ = h²ρ/(π²η) is 
 plate mode. Statistics: the averaging window is split into four blocks; the standard error of the
 block values is reported beside each checked quantity.
 
-``poiseuille``: body-force-driven flow between plates at z = 0 and h, from rest; after 10 τ₁ the profile
-u(z) averaged over 60 τ₁ is fitted with u = A z(h − z) + u_s: η_fit = n f/(2A) against the input η (5%),
+``poiseuille``: body-force-driven flow between plates at z = 0 and h, from rest; after max(10 τ₁, 6 τ)
+(the flow develops and the fresh packing ages to its steady viscosity) the profile u(z) averaged over 60 τ₁ is fitted with u = A z(h − z) + u_s: η_fit = n f/(2A) against the input η (5%),
 the slip u_s against u_max (2%), the number density of every 0.5 µm bin (the particle spacing) within
 one cutoff of a wall against the bulk (5%), and no particle may be inside a wall at the end. Full: 10 µm cube, n = 9 µm⁻³,
-r_c = 1.5 µm. Quick (CPU, ~50 s): a 4 µm cube at n = 9 µm⁻³, r_c = 1 µm; tolerances 10% on η
+r_c = 1 µm. Quick (CPU, ~50 s): a 4 µm cube at n = 9 µm⁻³, r_c = 1 µm; tolerances 10% on η
 and 5% on the slip (block standard errors 2-6%), 20% on the bin densities (a 4 × 4 × 0.5 µm bin holds
 72 particles of a packing that barely rearranges: Poisson scatter 12%, measured bin scatter ~6%).
 
 ``stream-width --row-shift X``: the flow-only DLD cell (λ = 35, D = 25, G = 10, h = 10 µm, Δλ = X) at
-n = 9 µm⁻³, r_c = 1.5 µm, started from the plate profile, 10 + 60 τ₁. 2β from the height-integrated flux
+n = 9 µm⁻³, r_c = 1 µm (the production cutoff), started from the plate profile, 10 + 60 τ₁. 2β from the height-integrated flux
 through the gap on the plane x = λ/2 (velocity interpolated at 50 × 20 points from the particles within
 n^(-1/3)) against the paper's 3.03 µm (Δλ = 2.4) and 3.74 µm (Δλ = 3.6) within 0.15 µm, with Inglis'
 parabolic estimate beside it. Quick (CPU, ~40 s): the cell scaled by 0.3 (G = 3 µm, Δλ scaled, so ε is
-the same) at r_c = 1 µm, 4 + 30 τ₁; 2β/G against the paper's ratio within 0.06 (G/r_c = 3 instead of 6.7:
+the same), 4 + 30 τ₁; 2β/G against the paper's ratio within 0.06 (G/r_c = 3 instead of 6.7:
 the near-wall layers of one cutoff cover 2/3 of the gap). ``--steps N`` sets the total (¼ develops).
 
 ``--h5 FILE`` writes the averaged fields (``/fields/flow_field``, ``/fields/gap_profile``) and the wall
@@ -39,6 +39,9 @@ from ..scene import scene_from_dict, scene_to_dict
 from ..walls import FlowSampler, WallSettings
 from . import Row, check, register
 
+#: Flow time [τ] after which a fresh packing has aged to the steady viscosity that
+#: ``fluid.VISCOSITY_CALIBRATION`` refers to (plate channels and reverse Poiseuille, docs/fluid.md).
+AGING_TAU = 6.0
 PAPER_TWO_BETA_UM = {2.4: 3.03, 3.6: 3.74}  # Chien et al. III.C, λ = 35 µm, G = 10 µm
 _BLOCKS = 4
 
@@ -135,13 +138,16 @@ def _poiseuille_fit(f: GridField, h: float, force: float, number_density: float)
 
 @register("poiseuille")
 def case_poiseuille(device: str, quick: bool, seed: int = 1, h5: str = "", number_density: float = 0.0,
-                    cutoff: float = 0.0, length: float = 0.0, shear_gain: float = -1.0) -> list[Row]:
+                    cutoff: float = 0.0, length: float = 0.0, shear_gain: float = -1.0, steps: int = 0,
+                    density_gain: float = 0.0, density_layers: int = 0) -> list[Row]:
     """Options: ``number_density`` [µm⁻³], ``cutoff`` [µm], ``length`` (cube edge [µm]) override the
-    sizes of the quick/full versions (0: theirs); ``shear_gain`` the adaptive shear gain (< 0: default)."""
+    sizes of the quick/full versions (0: theirs); ``shear_gain`` the adaptive shear gain (< 0: default);
+    ``steps`` the total (1/7 develops); ``density_gain``, ``density_layers`` the adaptive density force
+    (0: the defaults)."""
     _check_h5(h5)
     lengths = (length,) * 3 if length else ((4.0, 4.0, 4.0) if quick else (10.0, 10.0, 10.0))
     n = number_density or 9.0
-    cutoff = cutoff or (1.0 if quick else 1.5)
+    cutoff = cutoff or 1.0
     tol_eta, tol_slip, tol_density = (0.10, 0.05, 0.20) if quick else (0.05, 0.02, 0.05)
     scene = _scene({"kind": "plates", "box_um": list(lengths)},
                    {"number_density_per_um3": n, "cutoff_um": cutoff},
@@ -151,11 +157,19 @@ def case_poiseuille(device: str, quick: bool, seed: int = 1, h5: str = "", numbe
     params = fluid_parameters(scene)[0]
     h = lengths[2]
     tau1 = h * h * params.mass * n / (math.pi**2 * params.eta) / params.dt
-    develop, average = int(10 * tau1), int(60 * tau1)
+    # develop: the flow (10 τ₁) and the fresh packing's aging to its steady viscosity (~5 τ, fluid.py)
+    develop, average = int(max(10 * tau1, AGING_TAU / params.dt)), int(60 * tau1)
+    if steps:
+        develop, average = steps // 7, steps - steps // 7
+    settings = _settings(scene, shear_gain)
+    if density_gain or density_layers:
+        base = settings or _settings(scene, WallSettings.shear_gain)
+        settings = dataclasses.replace(base, density_gain=float(density_gain),
+                                       density_layers=int(density_layers) or base.density_layers)
     bin_z = 0.25
     grid = {"profile": ((0.0, 0.0, 0.0), (lengths[0], lengths[1], bin_z), (1, 1, int(round(h / bin_z))))}
     sim, walls, meta, samplers, blocks, seconds = _run(scene, device, develop, average, grid, initial_flow=False,
-                                                       settings=_settings(scene, shear_gain))
+                                                       settings=settings)
     p, geometry = meta["params"], meta["geometry"]
     n_fluid = meta["fluid_count"] / geometry.fluid_volume_um3()
     fits = [_poiseuille_fit(samplers["profile"].field(raw=r), h, meta["body_force"], n_fluid)
@@ -182,7 +196,9 @@ def case_poiseuille(device: str, quick: bool, seed: int = 1, h5: str = "", numbe
              "eta_bulk_fit_over_input": n_fluid * meta["body_force"] / (2.0 * a_bulk) / p.eta,
              "slip_bulk_fit_over_umax": s_bulk / u_max,
              "u_over_umax": [round(float(v), 4) for v in uc / u_max],
-             "slip_blocks_over_umax": [round(float(f[2] / f[1]), 4) for f in fits]}
+             "slip_blocks_over_umax": [round(float(f[2] / f[1]), 4) for f in fits],
+             "eta_blocks_over_input": [round(float(f[0] / p.eta), 4) for f in fits],
+             "density_gain": walls.settings.density_gain, "density_layers": walls.settings.density_layers}
     if h5:
         _write_h5(h5, scene, meta, sim.step_count, {"flow_field": (field, False)},
                   {"eta_fit": eta_fit, "u_max": u_max, "slip": slip})
@@ -203,14 +219,14 @@ def case_poiseuille(device: str, quick: bool, seed: int = 1, h5: str = "", numbe
 def case_stream_width(device: str, quick: bool, row_shift: float = 2.4, seed: int = 1, steps: int = 0,
                       h5: str = "", cutoff: float = 0.0, shear_gain: float = -1.0) -> list[Row]:
     """2β at row shift ``row_shift`` [µm] (of the full-size cell); ``steps`` overrides the total,
-    ``cutoff`` [µm] the kernel cutoff (default 1 quick, 1.5 full), ``shear_gain`` the adaptive shear
+    ``cutoff`` [µm] the kernel cutoff (default 1, the production value), ``shear_gain`` the adaptive shear
     gain (< 0: default)."""
     if not 0.0 < row_shift < 35.0:
         raise InputError("--row-shift", row_shift, "0 < Δλ < λ = 35 µm")
     _check_h5(h5)
     scale = 0.3 if quick else 1.0
     lam, diameter, h = 35.0 * scale, 25.0 * scale, 10.0 * scale
-    n, rc = (9.0, 1.0) if quick else (9.0, 1.5)
+    n, rc = 9.0, 1.0
     if cutoff:
         if not 0.5 <= cutoff <= 3.0:
             raise InputError("--cutoff", cutoff, "a kernel cutoff between 0.5 and 3 µm")
