@@ -2,8 +2,11 @@
 
 Convention: the density includes the self term, d_i = W(0) + Σ_{j≠i} W(r_ij) [µm⁻³] (as in
 Español & Revenga); the EOS is p(d) = p0 (d/d0)^α − b [k_BT/µm³], so c² = α p0 / (m d0).
-Frozen WALL particles have no neighbour list: they are given d = d0, i.e. the state of the bulk
-fluid they stand for, which makes fluid–wall pairs the same SDPD pairs as fluid–fluid ones.
+Frozen WALL particles have no neighbour list: they are given d = d0 and, as their pressure term
+p/d², the mean p_i/d_i² of the fluid of their replica (``wall_pressure_term``, kept by
+``warpdld.walls``; 0 = p(d0) without walls). The EOS is convex, so the fluid's mean pressure term lies
+above p(d̄)/d̄²; a wall at p(d0) would push back less than the fluid it stands for and the fluid would
+pile up against it.
 """
 import warp as wp
 
@@ -22,6 +25,8 @@ def eos_pressure(d: float, d0: float, p0: float, alpha: float, b: float) -> floa
 def compute_density(
     x: wp.array(dtype=wp.vec3),
     particle_type: wp.array(dtype=wp.int32),
+    particle_replica: wp.array(dtype=wp.int32),
+    wall_pressure_term: wp.array(dtype=float),
     box: Box,
     kind: int,
     h: float,
@@ -36,7 +41,8 @@ def compute_density(
     pressure_terms: wp.array(dtype=wp.vec2),
 ):
     """density[i] = d_i [µm⁻³]; pressure_terms[i] = (p_i/d_i² [k_BT µm³], 1/d_i [µm³]), the two
-    per-particle factors the force pass reads for every neighbour (one 8-byte load)."""
+    per-particle factors the force pass reads for every neighbour (one 8-byte load).
+    wall_pressure_term [k_BT µm³], per replica: the p/d² that WALL particles carry."""
     i = wp.tid()
     xi = x[i]
     d = smoothing_w(kind, 0.0, h)
@@ -47,7 +53,9 @@ def compute_density(
         if r2 < h2:
             d += smoothing_w(kind, wp.sqrt(r2), h)
     if particle_type[i] == WALL:
-        d = d0
+        density[i] = d0
+        pressure_terms[i] = wp.vec2(wall_pressure_term[particle_replica[i]], 1.0 / d0)
+        return
     density[i] = d
     inv_d = 1.0 / d
     pressure_terms[i] = wp.vec2(eos_pressure(d, d0, p0, alpha, b) * inv_d * inv_d, inv_d)

@@ -406,6 +406,46 @@ def reset_samples(
 
 
 @wp.kernel
+def accumulate_fluid_pressure(
+    pressure_terms: wp.array(dtype=wp.vec2),
+    particle_type: wp.array(dtype=wp.int32),
+    particle_replica: wp.array(dtype=wp.int32),
+    quantum: float,
+    step_counter: wp.array(dtype=wp.int32),
+    interval: int,
+    # outputs
+    sums: wp.array2d(dtype=wp.int64),
+):
+    """Per replica: Σ p_i/d_i² of the fluid particles (fixed point, ``quantum`` k_BT µm³) and their count."""
+    i = wp.tid()
+    if not is_fluid(particle_type[i]) or not is_due(step_counter, interval):
+        return
+    r = particle_replica[i]
+    wp.atomic_add(sums, r, 0, fixed_point(pressure_terms[i][0], quantum))
+    wp.atomic_add(sums, r, 1, wp.int64(1))
+
+
+@wp.kernel
+def update_wall_pressure(
+    quantum: float,
+    step_counter: wp.array(dtype=wp.int32),
+    interval: int,
+    # outputs
+    sums: wp.array2d(dtype=wp.int64),
+    wall_pressure_term: wp.array(dtype=float),
+):
+    """One thread per replica: the walls' p/d² ← the fluid's mean over the window. Clears the sums."""
+    r = wp.tid()
+    if not is_due(step_counter, interval):
+        return
+    cnt = sums[r, 1]
+    if cnt > wp.int64(0):
+        wall_pressure_term[r] = float(sums[r, 0]) * quantum / float(cnt)
+    sums[r, 0] = wp.int64(0)
+    sums[r, 1] = wp.int64(0)
+
+
+@wp.kernel
 def accumulate_replica_velocity(
     v: wp.array(dtype=wp.vec3),
     particle_type: wp.array(dtype=wp.int32),

@@ -162,9 +162,8 @@ def test_quick_poiseuille_walls_hold(quick_poiseuille):
     assert rows["particles_inside_walls"].extra["reflections"] > 0
 
 
-@pytest.mark.xfail(strict=True, reason="the SDPD fluid's effective viscosity in a frozen-wall channel grows "
-                   "to 1.2-1.6x the input over tens of viscous times (docs/walls.md, Results)")
 def test_quick_poiseuille_viscosity(quick_poiseuille):
+    """The channel flows with the input η once the fresh packing has aged (fluid.VISCOSITY_CALIBRATION)."""
     assert quick_poiseuille["eta_fit_over_input"].passed, quick_poiseuille["eta_fit_over_input"].as_dict()
 
 
@@ -205,3 +204,29 @@ def test_adaptive_forces_move_against_slip_and_density_error():
     assert dens[0] == pytest.approx(-0.5 * w.density_gain, rel=0.02)  # depleted: pulled towards the wall
     assert np.allclose(dens[1:], 0.0, atol=0.02 * w.density_gain)
     assert not w.wall_bin_sums.numpy().any() and not w.wall_density_counts.numpy().any()
+
+
+def test_walls_carry_the_fluids_mean_pressure_term(plates):
+    """match_wall_pressure: after an update window the walls' p/d² is the fluid's mean over the window's
+    samples, and every WALL particle carries it into the force pass."""
+    model, state, _, meta = plates
+    start = state.to_numpy()
+    settings = dataclasses.replace(_settings(meta), sample_interval=1, update_interval=10)
+    walls = Walls(meta["geometry"], meta["params"], 1, meta["body_force"], meta["mean_velocity_estimate"],
+                  False, settings, "cpu")
+    sim = Simulation(model, state, meta["params"], device="cpu", seed=5, cell_reorder=False)
+    sim.walls = walls
+    types = model.particle_type.numpy()
+    sim.step()
+    while sim.state.step % 10 != 1:  # until the step just done was an update step (counter ≡ 0 mod 10)
+        sim.step()
+    window = []
+    for _ in range(10):  # each step samples its own forces; the tenth updates the walls
+        sim.step()
+        window.append(sim.pressure_terms.numpy()[types != WALL, 0].astype(np.float64).mean())
+    value = float(walls.wall_pressure_term.numpy()[0])
+    assert value == pytest.approx(np.mean(window), rel=1e-5)
+    assert value > 0.0  # convex EOS: the fluid's mean p/d² lies above p(d̄)/d̄² = 0
+    sim.step()
+    assert np.all(sim.pressure_terms.numpy()[types == WALL, 0] == np.float32(value))
+    state.assign(start)

@@ -81,6 +81,7 @@ class Simulation:
         self.neighbours = VerletList(n, model.box, params.cutoff, params.skin, self.device)
         self.neighbours.grid.reserve(n)
         self.pressure_terms = wp.zeros(n, dtype=wp.vec2, device=self.device)
+        self._no_wall_pressure = wp.zeros(model.replica_count, dtype=float, device=self.device)
         self._order = wp.zeros(n, dtype=wp.int32, device=self.device)
         self._scratch = {dt: wp.zeros(n, dtype=dt, device=self.device) for dt in (wp.vec3, wp.float32, wp.int32)}
         self._capturing = False
@@ -172,8 +173,10 @@ class Simulation:
         m, s, p = self.model, self.state, self.params
         nb = self.neighbours
         n = m.particle_count
+        wall_pressure = self.walls.wall_pressure_term if self.walls is not None else self._no_wall_pressure
         wp.launch(compute_density, n,
-                  inputs=[s.particle_x, m.particle_type, m.box, KERNEL_KINDS[p.kernel], p.cutoff,
+                  inputs=[s.particle_x, m.particle_type, m.particle_replica, wall_pressure, m.box,
+                          KERNEL_KINDS[p.kernel], p.cutoff,
                           p.density_ref, p.p0, p.alpha, p.b, nb.index, nb.count],
                   outputs=[s.particle_density, self.pressure_terms], device=self.device)
         wp.launch(eval_sdpd_forces, n,

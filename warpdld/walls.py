@@ -53,6 +53,8 @@ class WallSettings:
         lateral_proportional: P of the lateral PI controller, relative to the plant gain.
         lateral_interval: steps between updates of the lateral force; 0: 1/50 of the slowest plate
             mode's time τ_p = h²ρ/(π²η), at least two velocity decorrelation times.
+        match_wall_pressure: wall particles carry the fluid's mean pressure term ⟨p_i/d_i²⟩, updated
+            every update_interval (else p(d0) = 0: the fluid piles up against the walls).
     """
 
     patch_um: float = 2.5
@@ -66,10 +68,12 @@ class WallSettings:
     density_gain: float = 0.0
     lateral_proportional: float = 2.0
     lateral_interval: int = 0
+    match_wall_pressure: bool = True
 
 
 _VELOCITY_QUANTUM = 2.0**-24  # × thermal speed: exact sums of ~1e10 samples fit in int64
 _LENGTH_QUANTUM = 2.0**-24  # µm
+_PRESSURE_QUANTUM = 2.0**-24  # k_BT µm³ (p/d² ~ 1-100): 1e6 particles × 100 samples fit in int64
 _WEIGHT_QUANTUM = 2.0**-8  # of the interpolation weight (≤ 1): weight × velocity in 2^-32 v_th, ~1e8 terms fit
 
 
@@ -90,6 +94,8 @@ class Walls:
     Attributes:
         wall_shear_force: vec3 [bins], adaptive tangential force per bin [k_BT/µm].
         wall_density_force: float [replicas × 3 × density_layers], adaptive normal force [k_BT/µm].
+        wall_pressure_term: float [replicas], p/d² the wall particles carry [k_BT µm³] (the fluid's mean
+            over the last window with ``match_wall_pressure``, else 0).
         layer_density: float [same], number density of each layer in the last window [µm⁻³].
         reflections: int64 [2]: particles reflected so far, and those that needed a fallback projection.
         drive_mean_velocity: vec3 [replicas], mean fluid velocity of the last lateral window [µm/τ].
@@ -141,6 +147,8 @@ class Walls:
         self.drive_sums = wp.zeros((self.replica_count, 4), dtype=wp.int64, device=dev)
         self.drive_integral = wp.zeros(self.replica_count, dtype=float, device=dev)
         self.drive_mean_velocity = wp.zeros(self.replica_count, dtype=wp.vec3, device=dev)
+        self.pressure_sums = wp.zeros((self.replica_count, 2), dtype=wp.int64, device=dev)
+        self.wall_pressure_term = wp.zeros(self.replica_count, dtype=float, device=dev)
         self.shear_gain = settings.shear_gain * params.eta / (params.number_density * layer * params.cutoff)
         self.density_gain = settings.density_gain * params.mass * params.sound_speed**2 / b.density_layer_um
         # lateral PI, gains relative to the plant gain K = ⟨u_x⟩/F_x (lateral response taken equal to
@@ -199,6 +207,13 @@ class Walls:
                   inputs=[self.bins, self.shear_gain, vq, lq, counter, st.update_interval],
                   outputs=[self.wall_bin_sums, self.wall_shear_force], device=dev)
         wp.launch(kw.reset_samples, 1, inputs=[counter, st.update_interval], outputs=[self.samples], device=dev)
+        if st.match_wall_pressure:
+            wp.launch(kw.accumulate_fluid_pressure, n,
+                      inputs=[sim.pressure_terms, m.particle_type, m.particle_replica, _PRESSURE_QUANTUM, counter,
+                              st.sample_interval], outputs=[self.pressure_sums], device=dev)
+            wp.launch(kw.update_wall_pressure, self.replica_count,
+                      inputs=[_PRESSURE_QUANTUM, counter, st.update_interval],
+                      outputs=[self.pressure_sums, self.wall_pressure_term], device=dev)
         if self.zero_lateral_flux:
             wp.launch(kw.accumulate_replica_velocity, n,
                       inputs=[s.particle_v, m.particle_type, m.particle_replica, vq, counter, st.sample_interval],
@@ -241,7 +256,8 @@ class Walls:
                 "inside_now": self.count_inside(sim),
                 "lateral_force": sim.model.replica_body_force.numpy()[:, 1].tolist(),
                 "mean_velocity": self.drive_mean_velocity.numpy().tolist(),
-                "layer_density_ratio": (dens / self.params.number_density).tolist()}
+                "layer_density_ratio": (dens / self.params.number_density).tolist(),
+                "wall_pressure_term": self.wall_pressure_term.numpy().tolist()}
 
 
 class FlowSampler:

@@ -42,6 +42,8 @@ from . import Row, check, register
 #: Flow time [τ] after which a fresh packing has aged to the steady viscosity that
 #: ``fluid.VISCOSITY_CALIBRATION`` refers to (plate channels and reverse Poiseuille, docs/fluid.md).
 AGING_TAU = 6.0
+#: Linear scale of the quick DLD cell (G = 10 × QUICK_SCALE µm at the production cutoff 1 µm).
+QUICK_SCALE = float(os.environ.get("WARPDLD_QUICK_SCALE", "0.3"))
 PAPER_TWO_BETA_UM = {2.4: 3.03, 3.6: 3.74}  # Chien et al. III.C, λ = 35 µm, G = 10 µm
 _BLOCKS = 4
 
@@ -224,7 +226,7 @@ def case_stream_width(device: str, quick: bool, row_shift: float = 2.4, seed: in
     if not 0.0 < row_shift < 35.0:
         raise InputError("--row-shift", row_shift, "0 < Δλ < λ = 35 µm")
     _check_h5(h5)
-    scale = 0.3 if quick else 1.0
+    scale = QUICK_SCALE if quick else 1.0
     lam, diameter, h = 35.0 * scale, 25.0 * scale, 10.0 * scale
     n, rc = 9.0, 1.0
     if cutoff:
