@@ -95,10 +95,14 @@ def _block_stderr(series, blocks: int = 10) -> float:
 #: Shearing time [τ] before the reverse-Poiseuille profile is sampled, (full, quick): the fresh packing
 #: ages under shear and its viscosity settles after ~5 τ (``fluid.VISCOSITY_CALIBRATION``).
 STEADY_SHEAR_TAU = {False: 15.0, True: 8.0}
+#: Peak shear rate 4 u_max/(L_y/2) [1/τ] of the reverse-Poiseuille profile, the same in the quick and
+#: full boxes: the sheared fluid thins at high rates (quick box, 8 τ: η/η_input 1.02 at 0.7/τ, 0.85 at
+#: 2.4/τ); 0.7/τ is 2 × the wall shear rate of the production plate channel and the DLD gap.
+PEAK_SHEAR_RATE = 0.7
 
 
 @functools.lru_cache(maxsize=2)
-def _reverse_poiseuille(device: str, quick: bool, u_max: float = 2.0, relax_tau: float = 0.0, width_cells: int = 0):
+def _reverse_poiseuille(device: str, quick: bool, u_max: float = 0.0, relax_tau: float = 0.0, width_cells: int = 0):
     """Reverse Poiseuille flow (force +f for y < Ly/2, −f above), started from rest and sheared for
     ``STEADY_SHEAR_TAU`` (≥ 6 slowest-mode times τ₁ = ρ/(η k₁²), profile error e^−6 ~ 0.2 %) before sampling. Returns the η
     of the parabola fit, the spin-vs-vorticity fit, the profiles, and the run's parameters.
@@ -116,6 +120,7 @@ def _reverse_poiseuille(device: str, quick: bool, u_max: float = 2.0, relax_tau:
     L = np.array(lattice_lengths(cells, params.number_density))
     half = 0.5 * L[1]
     n = params.number_density
+    u_max = u_max or PEAK_SHEAR_RATE * half / 4.0
     f = 8.0 * params.eta * u_max / (n * half**2)
 
     def shape(y):
@@ -171,10 +176,10 @@ def _reverse_poiseuille(device: str, quick: bool, u_max: float = 2.0, relax_tau:
 
 
 @register("viscosity")
-def viscosity(device: str, quick: bool, u_max: float = 2.0, relax_tau: float = 0.0, width_cells: int = 0,
+def viscosity(device: str, quick: bool, u_max: float = 0.0, relax_tau: float = 0.0, width_cells: int = 0,
               **opts) -> list[Row]:
     """η fitted to the reverse-Poiseuille profile, against the input η. Options: ``u_max`` [µm/τ] of the
-    profile (default 2, twice the thermal speed), ``relax_tau`` [τ] the least time sheared before
+    profile (default: ``PEAK_SHEAR_RATE`` × L_y/8, 2.0 full, 0.67 quick), ``relax_tau`` [τ] the least time sheared before
     sampling (default ``STEADY_SHEAR_TAU``; at least 6 slowest-mode times), ``width_cells`` the box's
     lattice cells along x and z (0: 6 quick, 12 full)."""
     r = _reverse_poiseuille(device, quick, float(u_max), float(relax_tau), int(width_cells))
@@ -186,7 +191,7 @@ def viscosity(device: str, quick: bool, u_max: float = 2.0, relax_tau: float = 0
 def spin(device: str, quick: bool, **opts) -> list[Row]:
     """Mean spin against half the local vorticity of the measured profile (least-squares slope of
     ω_z on ½(∇×v)_z over the high-shear bins)."""
-    r = _reverse_poiseuille(device, quick)
+    r = _reverse_poiseuille(device, quick, 0.0, 0.0, 0)  # the viscosity case's run (same cache key)
     return [check("spin", "spin_over_half_vorticity", r["spin_ratio"], 1.0, "1", 0.05, **r["spin_info"])]
 
 

@@ -16,9 +16,9 @@ and 5% on the slip (block standard errors 2-6%), 20% on the bin densities (a 4 �
 n = 9 µm⁻³, r_c = 1 µm (the production cutoff), started from the plate profile, 10 + 60 τ₁. 2β from the height-integrated flux
 through the gap on the plane x = λ/2 (velocity interpolated at 50 × 20 points from the particles within
 n^(-1/3)) against the paper's 3.03 µm (Δλ = 2.4) and 3.74 µm (Δλ = 3.6) within 0.15 µm, with Inglis'
-parabolic estimate beside it. Quick (CPU, ~40 s): the cell scaled by 0.3 (G = 3 µm, Δλ scaled, so ε is
-the same), 4 + 30 τ₁; 2β/G against the paper's ratio within 0.06 (G/r_c = 3 instead of 6.7:
-the near-wall layers of one cutoff cover 2/3 of the gap). ``--steps N`` sets the total (¼ develops).
+parabolic estimate beside it. Quick (CPU, ~2.5 min): the cell scaled by ``QUICK_SCALE`` = 0.4 (G = 4 µm,
+Δλ scaled, so ε is the same), 4 + 30 τ₁; 2β/G against the paper's ratio within 0.06 (G/r_c = 4 instead
+of 10: the near-wall layers of one cutoff cover half the gap). ``--steps N`` sets the total (¼ develops).
 
 ``--h5 FILE`` writes the averaged fields (``/fields/flow_field``, ``/fields/gap_profile``) and the wall
 meshes for ``tools/plot_flow.py``.
@@ -42,8 +42,9 @@ from . import Row, check, register
 #: Flow time [τ] after which a fresh packing has aged to the steady viscosity that
 #: ``fluid.VISCOSITY_CALIBRATION`` refers to (plate channels and reverse Poiseuille, docs/fluid.md).
 AGING_TAU = 6.0
-#: Linear scale of the quick DLD cell (G = 10 × QUICK_SCALE µm at the production cutoff 1 µm).
-QUICK_SCALE = float(os.environ.get("WARPDLD_QUICK_SCALE", "0.3"))
+#: Linear scale of the quick DLD cell: G = 4 µm = 4 r_c at the production cutoff (at 0.3, G/r_c = 3, the
+#: near-wall layers of one cutoff filled 2/3 of the gap and 2β/G came out 20 % low).
+QUICK_SCALE = 0.4
 PAPER_TWO_BETA_UM = {2.4: 3.03, 3.6: 3.74}  # Chien et al. III.C, λ = 35 µm, G = 10 µm
 _BLOCKS = 4
 
