@@ -2,11 +2,11 @@
 
 Convention: the density includes the self term, d_i = W(0) + Σ_{j≠i} W(r_ij) [µm⁻³] (as in
 Español & Revenga); the EOS is p(d) = p0 (d/d0)^α − b [k_BT/µm³], so c² = α p0 / (m d0).
-Frozen WALL particles have no neighbour list: they are given d = d0 and, as their pressure term
-p/d², the mean p_i/d_i² of the fluid of their replica (``wall_pressure_term``, kept by
-``warpdld.walls``; 0 = p(d0) without walls). The EOS is convex, so the fluid's mean pressure term lies
-above p(d̄)/d̄²; a wall at p(d0) would push back less than the fluid it stands for and the fluid would
-pile up against it.
+Frozen WALL particles have no neighbour list: they are given d = d0 and the pressure term p/d² of
+``wall_pressure_term`` per replica: p(d0)/d0² by default (0 for the default b = p0), or the fluid's
+mean p_i/d_i² with ``WallSettings.match_wall_pressure`` (kept by ``warpdld.walls``). The EOS is convex,
+so the fluid's mean pressure term lies above p(d̄)/d̄²: a wall at p(d0) pushes back less than the fluid
+it stands for, and the fluid piles up against it.
 """
 import warp as wp
 

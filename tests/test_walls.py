@@ -211,7 +211,7 @@ def test_walls_carry_the_fluids_mean_pressure_term(plates):
     samples, and every WALL particle carries it into the force pass."""
     model, state, _, meta = plates
     start = state.to_numpy()
-    settings = dataclasses.replace(_settings(meta), sample_interval=1, update_interval=10)
+    settings = dataclasses.replace(_settings(meta), sample_interval=1, update_interval=10, match_wall_pressure=True)
     walls = Walls(meta["geometry"], meta["params"], 1, meta["body_force"], meta["mean_velocity_estimate"],
                   False, settings, "cpu")
     sim = Simulation(model, state, meta["params"], device="cpu", seed=5, cell_reorder=False)

@@ -54,7 +54,8 @@ class WallSettings:
         lateral_interval: steps between updates of the lateral force; 0: 1/50 of the slowest plate
             mode's time τ_p = h²ρ/(π²η), at least two velocity decorrelation times.
         match_wall_pressure: wall particles carry the fluid's mean pressure term ⟨p_i/d_i²⟩, updated
-            every update_interval (else p(d0) = 0: the fluid piles up against the walls).
+            every update_interval, instead of p(d0)/d0² = 0 (docs/walls.md, method 2: flattens the
+            near-wall density; off by default until validated at full size on a GPU).
     """
 
     patch_um: float = 2.5
@@ -68,7 +69,7 @@ class WallSettings:
     density_gain: float = 0.0
     lateral_proportional: float = 2.0
     lateral_interval: int = 0
-    match_wall_pressure: bool = True
+    match_wall_pressure: bool = False
 
 
 _VELOCITY_QUANTUM = 2.0**-24  # × thermal speed: exact sums of ~1e10 samples fit in int64
@@ -95,7 +96,7 @@ class Walls:
         wall_shear_force: vec3 [bins], adaptive tangential force per bin [k_BT/µm].
         wall_density_force: float [replicas × 3 × density_layers], adaptive normal force [k_BT/µm].
         wall_pressure_term: float [replicas], p/d² the wall particles carry [k_BT µm³] (the fluid's mean
-            over the last window with ``match_wall_pressure``, else 0).
+            over the last window with ``match_wall_pressure``, else p(d0)/d0²).
         layer_density: float [same], number density of each layer in the last window [µm⁻³].
         reflections: int64 [2]: particles reflected so far, and those that needed a fallback projection.
         drive_mean_velocity: vec3 [replicas], mean fluid velocity of the last lateral window [µm/τ].
@@ -148,7 +149,9 @@ class Walls:
         self.drive_integral = wp.zeros(self.replica_count, dtype=float, device=dev)
         self.drive_mean_velocity = wp.zeros(self.replica_count, dtype=wp.vec3, device=dev)
         self.pressure_sums = wp.zeros((self.replica_count, 2), dtype=wp.int64, device=dev)
-        self.wall_pressure_term = wp.zeros(self.replica_count, dtype=float, device=dev)
+        # p(d0)/d0² until (unless) matched to the fluid's mean
+        self.wall_pressure_term = wp.full(self.replica_count, (params.p0 - params.b) / params.density_ref**2,
+                                          dtype=float, device=dev)
         self.shear_gain = settings.shear_gain * params.eta / (params.number_density * layer * params.cutoff)
         self.density_gain = settings.density_gain * params.mass * params.sound_speed**2 / b.density_layer_um
         # lateral PI, gains relative to the plant gain K = ⟨u_x⟩/F_x (lateral response taken equal to

@@ -97,8 +97,9 @@ def _block_stderr(series, blocks: int = 10) -> float:
 STEADY_SHEAR_TAU = {False: 15.0, True: 8.0}
 #: Peak shear rate 4 u_max/(L_y/2) [1/τ] of the reverse-Poiseuille profile, the same in the quick and
 #: full boxes: the sheared fluid thins at high rates (quick box, 8 τ: η/η_input 1.02 at 0.7/τ, 0.85 at
-#: 2.4/τ); 0.7/τ is 2 × the wall shear rate of the production plate channel and the DLD gap.
-PEAK_SHEAR_RATE = 0.7
+#: 2.4/τ). 0.693362/τ is that of the full box at u_max = 2 µm/τ (L_y/2 = 11.54 µm), about 2 × the wall
+#: shear rate of the production plate channel and the DLD gap.
+PEAK_SHEAR_RATE = 0.693362
 
 
 @functools.lru_cache(maxsize=2)
@@ -179,7 +180,7 @@ def _reverse_poiseuille(device: str, quick: bool, u_max: float = 0.0, relax_tau:
 def viscosity(device: str, quick: bool, u_max: float = 0.0, relax_tau: float = 0.0, width_cells: int = 0,
               **opts) -> list[Row]:
     """η fitted to the reverse-Poiseuille profile, against the input η. Options: ``u_max`` [µm/τ] of the
-    profile (default: ``PEAK_SHEAR_RATE`` × L_y/8, 2.0 full, 0.67 quick), ``relax_tau`` [τ] the least time sheared before
+    profile (default: ``PEAK_SHEAR_RATE`` × L_y/8, 2.0 full, 0.66 quick), ``relax_tau`` [τ] the least time sheared before
     sampling (default ``STEADY_SHEAR_TAU``; at least 6 slowest-mode times), ``width_cells`` the box's
     lattice cells along x and z (0: 6 quick, 12 full)."""
     r = _reverse_poiseuille(device, quick, float(u_max), float(relax_tau), int(width_cells))

@@ -5,10 +5,11 @@ plate mode. Statistics: the averaging window is split into four blocks; the stan
 block values is reported beside each checked quantity.
 
 ``poiseuille``: body-force-driven flow between plates at z = 0 and h, from rest; after max(10 τ₁, 6 τ)
-(the flow develops and the fresh packing ages to its steady viscosity) the profile u(z) averaged over 60 τ₁ is fitted with u = A z(h − z) + u_s: η_fit = n f/(2A) against the input η (5%),
+(the flow develops and the fresh packing ages to its steady viscosity) the profile u(z) averaged over 60 τ₁
+(quick: 150 τ₁, which brings the block standard error of η to ~3 %) is fitted with u = A z(h − z) + u_s: η_fit = n f/(2A) against the input η (5%),
 the slip u_s against u_max (2%), the number density of every 0.5 µm bin (the particle spacing) within
 one cutoff of a wall against the bulk (5%), and no particle may be inside a wall at the end. Full: 10 µm cube, n = 9 µm⁻³,
-r_c = 1 µm. Quick (CPU, ~50 s): a 4 µm cube at n = 9 µm⁻³, r_c = 1 µm; tolerances 10% on η
+r_c = 1 µm. Quick (CPU, ~2 min): a 4 µm cube at n = 9 µm⁻³, r_c = 1 µm; tolerances 10% on η
 and 5% on the slip (block standard errors 2-6%), 20% on the bin densities (a 4 × 4 × 0.5 µm bin holds
 72 particles of a packing that barely rearranges: Poisson scatter 12%, measured bin scatter ~6%).
 
@@ -60,15 +61,20 @@ def _scene(geometry: dict, fluid: dict, flow: dict, seed: int):
                             "output": {"flow_grid_um": 0.25, "fields": ["stats", "flow_field"]}})
 
 
-def _settings(scene, shear_gain: float):
-    """The builder's default wall settings with ``shear_gain`` (if ≥ 0) in place of the default gain."""
-    if shear_gain < 0.0:
+def _settings(scene, shear_gain: float, match_wall_pressure: int = -1):
+    """The builder's default wall settings with ``shear_gain`` (if ≥ 0) and ``match_wall_pressure``
+    (if 0 or 1) in place of the defaults."""
+    if shear_gain < 0.0 and match_wall_pressure < 0:
         return None
     if shear_gain > 1.0:
         raise InputError("--shear-gain", shear_gain, "a gain between 0 and 1")
     lengths = scene.geometry.box_um if scene.geometry.kind == "plates" else None
     base = WallSettings(patch_um=max(lengths)) if lengths else WallSettings()
-    return dataclasses.replace(base, shear_gain=float(shear_gain))
+    if shear_gain >= 0.0:
+        base = dataclasses.replace(base, shear_gain=float(shear_gain))
+    if match_wall_pressure >= 0:
+        base = dataclasses.replace(base, match_wall_pressure=bool(match_wall_pressure))
+    return base
 
 
 def _run(scene, device, develop_steps: int, average_steps: int, grids, initial_flow: bool,
@@ -142,11 +148,11 @@ def _poiseuille_fit(f: GridField, h: float, force: float, number_density: float)
 @register("poiseuille")
 def case_poiseuille(device: str, quick: bool, seed: int = 1, h5: str = "", number_density: float = 0.0,
                     cutoff: float = 0.0, length: float = 0.0, shear_gain: float = -1.0, steps: int = 0,
-                    density_gain: float = 0.0, density_layers: int = 0) -> list[Row]:
+                    density_gain: float = 0.0, density_layers: int = 0, match_wall_pressure: int = -1) -> list[Row]:
     """Options: ``number_density`` [µm⁻³], ``cutoff`` [µm], ``length`` (cube edge [µm]) override the
     sizes of the quick/full versions (0: theirs); ``shear_gain`` the adaptive shear gain (< 0: default);
     ``steps`` the total (1/7 develops); ``density_gain``, ``density_layers`` the adaptive density force
-    (0: the defaults)."""
+    (0: the defaults); ``match_wall_pressure`` 1/0 turns the walls' pressure matching on/off (−1: default)."""
     _check_h5(h5)
     lengths = (length,) * 3 if length else ((4.0, 4.0, 4.0) if quick else (10.0, 10.0, 10.0))
     n = number_density or 9.0
@@ -161,10 +167,10 @@ def case_poiseuille(device: str, quick: bool, seed: int = 1, h5: str = "", numbe
     h = lengths[2]
     tau1 = h * h * params.mass * n / (math.pi**2 * params.eta) / params.dt
     # develop: the flow (10 τ₁) and the fresh packing's aging to its steady viscosity (~5 τ, fluid.py)
-    develop, average = int(max(10 * tau1, AGING_TAU / params.dt)), int(60 * tau1)
+    develop, average = int(max(10 * tau1, AGING_TAU / params.dt)), int((150 if quick else 60) * tau1)
     if steps:
         develop, average = steps // 7, steps - steps // 7
-    settings = _settings(scene, shear_gain)
+    settings = _settings(scene, shear_gain, match_wall_pressure)
     if density_gain or density_layers:
         base = settings or _settings(scene, WallSettings.shear_gain)
         settings = dataclasses.replace(base, density_gain=float(density_gain),
@@ -201,7 +207,8 @@ def case_poiseuille(device: str, quick: bool, seed: int = 1, h5: str = "", numbe
              "u_over_umax": [round(float(v), 4) for v in uc / u_max],
              "slip_blocks_over_umax": [round(float(f[2] / f[1]), 4) for f in fits],
              "eta_blocks_over_input": [round(float(f[0] / p.eta), 4) for f in fits],
-             "density_gain": walls.settings.density_gain, "density_layers": walls.settings.density_layers}
+             "density_gain": walls.settings.density_gain, "density_layers": walls.settings.density_layers,
+             "match_wall_pressure": walls.settings.match_wall_pressure}
     if h5:
         _write_h5(h5, scene, meta, sim.step_count, {"flow_field": (field, False)},
                   {"eta_fit": eta_fit, "u_max": u_max, "slip": slip})
@@ -220,10 +227,11 @@ def case_poiseuille(device: str, quick: bool, seed: int = 1, h5: str = "", numbe
 
 @register("stream-width")
 def case_stream_width(device: str, quick: bool, row_shift: float = 2.4, seed: int = 1, steps: int = 0,
-                      h5: str = "", cutoff: float = 0.0, shear_gain: float = -1.0) -> list[Row]:
+                      h5: str = "", cutoff: float = 0.0, shear_gain: float = -1.0,
+                      match_wall_pressure: int = -1) -> list[Row]:
     """2β at row shift ``row_shift`` [µm] (of the full-size cell); ``steps`` overrides the total,
     ``cutoff`` [µm] the kernel cutoff (default 1, the production value), ``shear_gain`` the adaptive shear
-    gain (< 0: default)."""
+    gain (< 0: default), ``match_wall_pressure`` as for ``poiseuille``."""
     if not 0.0 < row_shift < 35.0:
         raise InputError("--row-shift", row_shift, "0 < Δλ < λ = 35 µm")
     _check_h5(h5)
@@ -250,7 +258,8 @@ def case_stream_width(device: str, quick: bool, row_shift: float = 2.4, seed: in
     grids = {"cell": ((0.0, 0.0, 0.0), (cell_bin, cell_bin, h / 10.0),
                       (int(round(lam / cell_bin)), int(round(lam / cell_bin)), 10))}
     sim, walls, meta, samplers, blocks, seconds = _run(scene, device, develop, average, grids, initial_flow=True,
-                                                       gap=True, settings=_settings(scene, shear_gain))
+                                                       gap=True, settings=_settings(scene, shear_gain,
+                                                                                    match_wall_pressure))
     p, geometry, units = meta["params"], meta["geometry"], meta["units"]
     fraction = row_shift / 35.0
     two_beta_blocks = []
@@ -268,7 +277,7 @@ def case_stream_width(device: str, quick: bool, row_shift: float = 2.4, seed: in
     inglis = inglis_critical_diameter(gap, fraction)
     extra = {"device": str(sim.device), "quick": quick, "row_shift_um": row_shift, "cutoff_um": rc,
              "viscosity_calibration": p.viscosity_calibration, "shear_gain": walls.settings.shear_gain,
-             "two_beta_blocks_um": [round(v / scale, 4) for v in two_beta_blocks], "steps": develop + average,
+             "match_wall_pressure": walls.settings.match_wall_pressure, "two_beta_blocks_um": [round(v / scale, 4) for v in two_beta_blocks], "steps": develop + average,
              "seconds": round(seconds, 1), "particles": meta["fluid_count"] + meta["wall_count"],
              "inglis_two_beta_um": inglis / scale, "beta_um": summary["beta_um"] / scale,
              "u_max_um_s": summary["u_max"] * v_um_s, "U_ave_um_s": summary["U_ave"] * v_um_s,
