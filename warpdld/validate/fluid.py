@@ -103,10 +103,12 @@ PEAK_SHEAR_RATE = 0.693362
 
 
 @functools.lru_cache(maxsize=2)
-def _reverse_poiseuille(device: str, quick: bool, u_max: float = 0.0, relax_tau: float = 0.0, width_cells: int = 0):
+def _reverse_poiseuille(device: str, quick: bool, u_max: float = 0.0, relax_tau: float = 0.0,
+                        width_cells: int = 0):
     """Reverse Poiseuille flow (force +f for y < Ly/2, −f above), started from rest and sheared for
-    ``STEADY_SHEAR_TAU`` (≥ 6 slowest-mode times τ₁ = ρ/(η k₁²), profile error e^−6 ~ 0.2 %) before sampling. Returns the η
-    of the parabola fit, the spin-vs-vorticity fit, the profiles, and the run's parameters.
+    ``STEADY_SHEAR_TAU`` (≥ 6 slowest-mode times τ₁ = ρ/(η k₁²), profile error e^−6 ~ 0.2 %) before
+    sampling. Returns the η of the parabola fit, the spin-vs-vorticity fit, the profiles, and the run's
+    parameters.
 
     Spin: mean ω_z against ½(∇×v)_z = −½ ∂u/∂y of the *measured* profile, over the two high-shear
     bands (|y − reversal| ≤ Ly/8, where |½∇×v| ≥ ½ its maximum), in integral form: Σ ω_z dy over the
@@ -180,9 +182,9 @@ def _reverse_poiseuille(device: str, quick: bool, u_max: float = 0.0, relax_tau:
 def viscosity(device: str, quick: bool, u_max: float = 0.0, relax_tau: float = 0.0, width_cells: int = 0,
               **opts) -> list[Row]:
     """η fitted to the reverse-Poiseuille profile, against the input η. Options: ``u_max`` [µm/τ] of the
-    profile (default: ``PEAK_SHEAR_RATE`` × L_y/8, 2.0 full, 0.66 quick), ``relax_tau`` [τ] the least time sheared before
-    sampling (default ``STEADY_SHEAR_TAU``; at least 6 slowest-mode times), ``width_cells`` the box's
-    lattice cells along x and z (0: 6 quick, 12 full)."""
+    profile (default: ``PEAK_SHEAR_RATE`` × L_y/8, 2.0 full, 0.66 quick), ``relax_tau`` [τ] the least
+    time sheared before sampling (default ``STEADY_SHEAR_TAU``; at least 6 slowest-mode times),
+    ``width_cells`` the box's lattice cells along x and z (0: 6 quick, 12 full)."""
     r = _reverse_poiseuille(device, quick, float(u_max), float(relax_tau), int(width_cells))
     return [check("viscosity", "shear_viscosity", r["eta"], r["params"].eta, "k_BT τ/µm³",
                   0.05 if quick else 0.03, relative=True, **r["info"])]

@@ -5,16 +5,18 @@ plate mode. Statistics: the averaging window is split into four blocks; the stan
 block values is reported beside each checked quantity.
 
 ``poiseuille``: body-force-driven flow between plates at z = 0 and h, from rest; after max(10 τ₁, 6 τ)
-(the flow develops and the fresh packing ages to its steady viscosity) the profile u(z) averaged over 60 τ₁
-(quick: 150 τ₁, which brings the block standard error of η to ~3 %) is fitted with u = A z(h − z) + u_s: η_fit = n f/(2A) against the input η (5%),
+(the flow develops and the fresh packing ages to its steady viscosity) the profile u(z) averaged over
+60 τ₁ (quick: 150 τ₁, which brings the block standard error of η to ~1-3 %) is fitted with
+u = A z(h − z) + u_s: η_fit = n f/(2A) against the input η (5%),
 the slip u_s against u_max (2%), the number density of every 0.5 µm bin (the particle spacing) within
-one cutoff of a wall against the bulk (5%), and no particle may be inside a wall at the end. Full: 10 µm cube, n = 9 µm⁻³,
-r_c = 1 µm. Quick (CPU, ~2 min): a 4 µm cube at n = 9 µm⁻³, r_c = 1 µm; tolerances 10% on η
+one cutoff of a wall against the bulk (5%), and no particle may be inside a wall at the end. Full: 10 µm
+cube, n = 9 µm⁻³, r_c = 1 µm. Quick (CPU, ~2 min): a 4 µm cube at n = 9 µm⁻³, r_c = 1 µm; tolerances 10% on η
 and 5% on the slip (block standard errors 2-6%), 20% on the bin densities (a 4 × 4 × 0.5 µm bin holds
 72 particles of a packing that barely rearranges: Poisson scatter 12%, measured bin scatter ~6%).
 
 ``stream-width --row-shift X``: the flow-only DLD cell (λ = 35, D = 25, G = 10, h = 10 µm, Δλ = X) at
-n = 9 µm⁻³, r_c = 1 µm (the production cutoff), started from the plate profile, 10 + 60 τ₁. 2β from the height-integrated flux
+n = 9 µm⁻³, r_c = 1 µm (the production cutoff), started from the plate profile, 10 + 60 τ₁. 2β from the
+height-integrated flux
 through the gap on the plane x = λ/2 (velocity interpolated at 50 × 20 points from the particles within
 n^(-1/3)) against the paper's 3.03 µm (Δλ = 2.4) and 3.74 µm (Δλ = 3.6) within 0.15 µm, with Inglis'
 parabolic estimate beside it. Quick (CPU, ~2.5 min): the cell scaled by ``QUICK_SCALE`` = 0.4 (G = 4 µm,
@@ -61,20 +63,26 @@ def _scene(geometry: dict, fluid: dict, flow: dict, seed: int):
                             "output": {"flow_grid_um": 0.25, "fields": ["stats", "flow_field"]}})
 
 
-def _settings(scene, shear_gain: float, match_wall_pressure: int = -1):
-    """The builder's default wall settings with ``shear_gain`` (if ≥ 0) and ``match_wall_pressure``
-    (if 0 or 1) in place of the defaults."""
-    if shear_gain < 0.0 and match_wall_pressure < 0:
+def _settings(scene, **overrides):
+    """The builder's default wall settings with the fields given (not None) replaced; None if none is."""
+    given = {k: v for k, v in overrides.items() if v is not None}
+    if not given:
         return None
-    if shear_gain > 1.0:
-        raise InputError("--shear-gain", shear_gain, "a gain between 0 and 1")
+    if not 0.0 <= given.get("shear_gain", 0.0) <= 1.0:
+        raise InputError("--shear-gain", given["shear_gain"], "a gain between 0 and 1")
     lengths = scene.geometry.box_um if scene.geometry.kind == "plates" else None
     base = WallSettings(patch_um=max(lengths)) if lengths else WallSettings()
-    if shear_gain >= 0.0:
-        base = dataclasses.replace(base, shear_gain=float(shear_gain))
-    if match_wall_pressure >= 0:
-        base = dataclasses.replace(base, match_wall_pressure=bool(match_wall_pressure))
-    return base
+    return dataclasses.replace(base, **given)
+
+
+def _option(value, unset):
+    """A case option's value, or None when it holds its 'default' marker."""
+    return None if value == unset else value
+
+
+def _switch(value: int):
+    """An on/off case option: 1 on, 0 off, −1 (or any negative) the default (None)."""
+    return None if value < 0 else bool(value)
 
 
 def _run(scene, device, develop_steps: int, average_steps: int, grids, initial_flow: bool,
@@ -148,7 +156,8 @@ def _poiseuille_fit(f: GridField, h: float, force: float, number_density: float)
 @register("poiseuille")
 def case_poiseuille(device: str, quick: bool, seed: int = 1, h5: str = "", number_density: float = 0.0,
                     cutoff: float = 0.0, length: float = 0.0, shear_gain: float = -1.0, steps: int = 0,
-                    density_gain: float = 0.0, density_layers: int = 0, match_wall_pressure: int = -1) -> list[Row]:
+                    density_gain: float = 0.0, density_layers: int = 0,
+                    match_wall_pressure: int = -1) -> list[Row]:
     """Options: ``number_density`` [µm⁻³], ``cutoff`` [µm], ``length`` (cube edge [µm]) override the
     sizes of the quick/full versions (0: theirs); ``shear_gain`` the adaptive shear gain (< 0: default);
     ``steps`` the total (1/7 develops); ``density_gain``, ``density_layers`` the adaptive density force
@@ -170,11 +179,10 @@ def case_poiseuille(device: str, quick: bool, seed: int = 1, h5: str = "", numbe
     develop, average = int(max(10 * tau1, AGING_TAU / params.dt)), int((150 if quick else 60) * tau1)
     if steps:
         develop, average = steps // 7, steps - steps // 7
-    settings = _settings(scene, shear_gain, match_wall_pressure)
-    if density_gain or density_layers:
-        base = settings or _settings(scene, WallSettings.shear_gain)
-        settings = dataclasses.replace(base, density_gain=float(density_gain),
-                                       density_layers=int(density_layers) or base.density_layers)
+    settings = _settings(scene, shear_gain=_option(float(shear_gain), -1.0),
+                         match_wall_pressure=_switch(int(match_wall_pressure)),
+                         density_gain=_option(float(density_gain), 0.0),
+                         density_layers=_option(int(density_layers), 0))
     bin_z = 0.25
     grid = {"profile": ((0.0, 0.0, 0.0), (lengths[0], lengths[1], bin_z), (1, 1, int(round(h / bin_z))))}
     sim, walls, meta, samplers, blocks, seconds = _run(scene, device, develop, average, grid, initial_flow=False,
@@ -258,8 +266,9 @@ def case_stream_width(device: str, quick: bool, row_shift: float = 2.4, seed: in
     grids = {"cell": ((0.0, 0.0, 0.0), (cell_bin, cell_bin, h / 10.0),
                       (int(round(lam / cell_bin)), int(round(lam / cell_bin)), 10))}
     sim, walls, meta, samplers, blocks, seconds = _run(scene, device, develop, average, grids, initial_flow=True,
-                                                       gap=True, settings=_settings(scene, shear_gain,
-                                                                                    match_wall_pressure))
+                                                       gap=True, settings=_settings(
+                                                           scene, shear_gain=_option(float(shear_gain), -1.0),
+                                                           match_wall_pressure=_switch(int(match_wall_pressure))))
     p, geometry, units = meta["params"], meta["geometry"], meta["units"]
     fraction = row_shift / 35.0
     two_beta_blocks = []
