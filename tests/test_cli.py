@@ -42,6 +42,10 @@ def test_version():
     (("run", "default", "--bogus"), "warpdld run: unrecognized arguments: --bogus"),
     (("frobnicate",), "warpdld: argument COMMAND: invalid choice: 'frobnicate'"),
     (("export-usd", "missing.h5"), "warpdld: OUT.h5: got 'missing.h5', expected an existing warpdld output"),
+    (("validate", "viscosity", "--device", "cpu", "--quick", "--u-max", "-1"),
+     "warpdld: --u-max: got -1.0, expected a speed >= 0"),
+    (("validate", "poiseuille", "--device", "cpu", "--quick", "--match-wall-pressure", "2"),
+     "warpdld: --match-wall-pressure: got 2, expected 1 (on), 0 (off) or -1"),
 ])
 def test_bad_arguments_exit_2_with_one_line(tmp_path, args, expected):
     out = tmp_path / "run"

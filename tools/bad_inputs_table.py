@@ -45,6 +45,10 @@ CASES = [
     ("unknown subcommand", None, ["simulate", "default"]),
     ("missing argument", None, ["run"]),
     ("unknown validation case", None, ["validate", "nosuch", "--device", "cpu"]),
+    ("validation option out of range", None, ["validate", "viscosity", "--device", "cpu", "--quick",
+                                              "--u-max", "-1"]),
+    ("validation switch not 1/0/-1", None, ["validate", "poiseuille", "--device", "cpu", "--quick",
+                                            "--match-wall-pressure", "2"]),
     ("missing output file", None, ["export-usd", "nosuch.h5"]),
 ]
 

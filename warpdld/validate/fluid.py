@@ -14,6 +14,7 @@ import math
 
 import numpy as np
 
+from warpdld.errors import InputError
 from warpdld.fluid import choose_parameters, make_params
 from warpdld.model import fluid_box_positions, lattice_lengths, make_fluid_box, make_model, make_state
 from warpdld.simulation import Simulation
@@ -185,6 +186,12 @@ def viscosity(device: str, quick: bool, u_max: float = 0.0, relax_tau: float = 0
     profile (default: ``PEAK_SHEAR_RATE`` × L_y/8, 2.0 full, 0.66 quick), ``relax_tau`` [τ] the least
     time sheared before sampling (default ``STEADY_SHEAR_TAU``; at least 6 slowest-mode times),
     ``width_cells`` the box's lattice cells along x and z (0: 6 quick, 12 full)."""
+    if not u_max >= 0.0:
+        raise InputError("--u-max", u_max, "a speed >= 0 µm/τ (0: the default)")
+    if not relax_tau >= 0.0:
+        raise InputError("--relax-tau", relax_tau, "a time >= 0 τ (0: the default)")
+    if width_cells != 0 and not 4 <= width_cells <= 64:
+        raise InputError("--width-cells", width_cells, "0 (the default) or 4 to 64 lattice cells")
     r = _reverse_poiseuille(device, quick, float(u_max), float(relax_tau), int(width_cells))
     return [check("viscosity", "shear_viscosity", r["eta"], r["params"].eta, "k_BT τ/µm³",
                   0.05 if quick else 0.03, relative=True, **r["info"])]

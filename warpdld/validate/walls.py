@@ -80,8 +80,10 @@ def _option(value, unset):
     return None if value == unset else value
 
 
-def _switch(value: int):
-    """An on/off case option: 1 on, 0 off, −1 (or any negative) the default (None)."""
+def _switch(key: str, value: int):
+    """An on/off case option: 1 on, 0 off, −1 the default (None)."""
+    if value not in (-1, 0, 1):
+        raise InputError(key, value, "1 (on), 0 (off) or -1 (the default)")
     return None if value < 0 else bool(value)
 
 
@@ -163,6 +165,9 @@ def case_poiseuille(device: str, quick: bool, seed: int = 1, h5: str = "", numbe
     ``steps`` the total (1/7 develops); ``density_gain``, ``density_layers`` the adaptive density force
     (0: the defaults); ``match_wall_pressure`` 1/0 turns the walls' pressure matching on/off (−1: default)."""
     _check_h5(h5)
+    for key, value in (("--steps", steps), ("--density-gain", density_gain), ("--density-layers", density_layers)):
+        if not value >= 0:
+            raise InputError(key, value, "a value >= 0 (0: the default)")
     lengths = (length,) * 3 if length else ((4.0, 4.0, 4.0) if quick else (10.0, 10.0, 10.0))
     n = number_density or 9.0
     cutoff = cutoff or 1.0
@@ -180,7 +185,7 @@ def case_poiseuille(device: str, quick: bool, seed: int = 1, h5: str = "", numbe
     if steps:
         develop, average = steps // 7, steps - steps // 7
     settings = _settings(scene, shear_gain=_option(float(shear_gain), -1.0),
-                         match_wall_pressure=_switch(int(match_wall_pressure)),
+                         match_wall_pressure=_switch("--match-wall-pressure", match_wall_pressure),
                          density_gain=_option(float(density_gain), 0.0),
                          density_layers=_option(int(density_layers), 0))
     bin_z = 0.25
@@ -268,7 +273,8 @@ def case_stream_width(device: str, quick: bool, row_shift: float = 2.4, seed: in
     sim, walls, meta, samplers, blocks, seconds = _run(scene, device, develop, average, grids, initial_flow=True,
                                                        gap=True, settings=_settings(
                                                            scene, shear_gain=_option(float(shear_gain), -1.0),
-                                                           match_wall_pressure=_switch(int(match_wall_pressure))))
+                                                           match_wall_pressure=_switch("--match-wall-pressure",
+                                                                                       match_wall_pressure)))
     p, geometry, units = meta["params"], meta["geometry"], meta["units"]
     fraction = row_shift / 35.0
     two_beta_blocks = []
