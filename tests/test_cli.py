@@ -46,6 +46,8 @@ def test_version():
      "warpdld: --u-max: got -1.0, expected a speed >= 0"),
     (("validate", "poiseuille", "--device", "cpu", "--quick", "--match-wall-pressure", "2"),
      "warpdld: --match-wall-pressure: got 2, expected 1 (on), 0 (off) or -1"),
+    (("validate", "stream-width", "--device", "cpu", "--quick", "--scale", "2"),
+     "warpdld: --scale: got 2.0, expected a linear scale of the cell in (0, 1]"),
 ])
 def test_bad_arguments_exit_2_with_one_line(tmp_path, args, expected):
     out = tmp_path / "run"

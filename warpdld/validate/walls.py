@@ -241,14 +241,17 @@ def case_poiseuille(device: str, quick: bool, seed: int = 1, h5: str = "", numbe
 @register("stream-width")
 def case_stream_width(device: str, quick: bool, row_shift: float = 2.4, seed: int = 1, steps: int = 0,
                       h5: str = "", cutoff: float = 0.0, shear_gain: float = -1.0,
-                      match_wall_pressure: int = -1) -> list[Row]:
+                      match_wall_pressure: int = -1, scale: float = 0.0) -> list[Row]:
     """2β at row shift ``row_shift`` [µm] (of the full-size cell); ``steps`` overrides the total,
     ``cutoff`` [µm] the kernel cutoff (default 1, the production value), ``shear_gain`` the adaptive shear
-    gain (< 0: default), ``match_wall_pressure`` as for ``poiseuille``."""
+    gain (< 0: default), ``match_wall_pressure`` as for ``poiseuille``, ``scale`` the cell's linear scale
+    (0: ``QUICK_SCALE`` quick, 1 full)."""
     if not 0.0 < row_shift < 35.0:
         raise InputError("--row-shift", row_shift, "0 < Δλ < λ = 35 µm")
     _check_h5(h5)
-    scale = QUICK_SCALE if quick else 1.0
+    if not 0.0 <= scale <= 1.0:
+        raise InputError("--scale", scale, "a linear scale of the cell in (0, 1] (0: the default)")
+    scale = scale or (QUICK_SCALE if quick else 1.0)
     lam, diameter, h = 35.0 * scale, 25.0 * scale, 10.0 * scale
     n, rc = 9.0, 1.0
     if cutoff:
@@ -290,9 +293,10 @@ def case_stream_width(device: str, quick: bool, row_shift: float = 2.4, seed: in
     v_um_s = units.velocity_m_s * 1e6
     report = walls.report(sim)
     inglis = inglis_critical_diameter(gap, fraction)
-    extra = {"device": str(sim.device), "quick": quick, "row_shift_um": row_shift, "cutoff_um": rc,
+    extra = {"device": str(sim.device), "quick": quick, "scale": scale, "row_shift_um": row_shift, "cutoff_um": rc,
              "viscosity_calibration": p.viscosity_calibration, "shear_gain": walls.settings.shear_gain,
-             "match_wall_pressure": walls.settings.match_wall_pressure, "two_beta_blocks_um": [round(v / scale, 4) for v in two_beta_blocks], "steps": develop + average,
+             "match_wall_pressure": walls.settings.match_wall_pressure,
+             "two_beta_blocks_um": [round(v / scale, 4) for v in two_beta_blocks], "steps": develop + average,
              "seconds": round(seconds, 1), "particles": meta["fluid_count"] + meta["wall_count"],
              "inglis_two_beta_um": inglis / scale, "beta_um": summary["beta_um"] / scale,
              "u_max_um_s": summary["u_max"] * v_um_s, "U_ave_um_s": summary["U_ave"] * v_um_s,
