@@ -11,6 +11,7 @@ free on the GPU) so that one compiled force kernel serves both.
 """
 import math
 
+import numpy as np
 import warp as wp
 
 LUCY = wp.constant(0)
@@ -76,3 +77,11 @@ def smoothing_w0(kind: str, h: float) -> float:
 def smoothing_f_integral(kind: str, h: float) -> float:
     """∫F d³r [µm⁻²]: sets the pair-friction rate (Lucy 315/30, Wendland 840/60, over h²)."""
     return {"lucy": 10.5, "wendland_c2": 14.0}[kind] / h**2
+
+
+def smoothing_f_host(kind: str, r: np.ndarray, h: float) -> np.ndarray:
+    """F(r) [µm⁻⁵] on the host (numpy, r < h assumed: callers pass pairs within the cutoff)."""
+    q = np.asarray(r) / h
+    if kind == "lucy":
+        return 315.0 / (4.0 * np.pi * h**5) * (1.0 - q) ** 2
+    return 210.0 / (np.pi * h**5) * (1.0 - q) ** 3

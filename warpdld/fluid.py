@@ -18,7 +18,7 @@ import warp as wp
 
 from warpdld.errors import InputError
 from warpdld.kernels.sdpd_forces import SDPDCoefficients
-from warpdld.kernels.sdpd_smoothing import KERNEL_KINDS, smoothing_f_integral
+from warpdld.kernels.sdpd_smoothing import KERNEL_KINDS, smoothing_f_host, smoothing_f_integral
 from warpdld.units import K_B, UnitSystem
 
 #: friction_rate · dt of the default time step (DPD-VV). T_trans, T_rot stay within 0.3 % of k_BT up to
@@ -92,6 +92,12 @@ class SDPDParams:
         """B [k_BT τ/µm³]: extra coefficient on the velocity component along e_ij."""
         eta, zeta = self.eta / self.viscosity_calibration, self.zeta / self.viscosity_calibration
         return 10.0 * zeta - 20.0 * eta / 3.0 if self.spin else 5.0 * (zeta + eta / 3.0)
+
+    @property
+    def reference_pressure_term(self) -> float:
+        """p(d0)/d0² [k_BT µm³]: the pressure term of fluid at the reference density (0 for b = p0),
+        the one frozen wall particles carry unless matched to the fluid (``walls``)."""
+        return (self.p0 - self.b) / self.density_ref**2
 
     @property
     def sound_speed(self) -> float:
@@ -242,16 +248,18 @@ def mean_second_moment(x: np.ndarray, density: np.ndarray, lengths, kernel: str,
     The shear viscosity of the discrete dissipative term is η·X/3 when the particles follow an
     affine flow (the continuum limit has X = 3). A diagnostic of the discretisation.
     """
+    pairs, d = periodic_pairs(x, lengths, h)
+    r = np.linalg.norm(d, axis=1)
+    F = smoothing_f_host(kernel, r, h)
+    return float(2.0 * np.sum(F * r**2 / (density[pairs[:, 0]] * density[pairs[:, 1]])) / np.prod(lengths))
+
+
+def periodic_pairs(x: np.ndarray, lengths, h: float):
+    """(pairs [M, 2], minimum-image displacements x_i − x_j [M, 3]) of all pairs closer than h in a
+    periodic box without row shift (host, float64)."""
     from scipy.spatial import cKDTree
 
     L = np.asarray(lengths, float)
-    tree = cKDTree(np.mod(x, L), boxsize=L)
-    pairs = tree.query_pairs(h, output_type="ndarray")
-    d = np.mod(x[pairs[:, 0]] - x[pairs[:, 1]] + 0.5 * L, L) - 0.5 * L
-    r = np.linalg.norm(d, axis=1)
-    q = r / h
-    if kernel == "lucy":
-        F = 315.0 / (4.0 * np.pi * h**5) * (1 - q) ** 2
-    else:
-        F = 210.0 / (np.pi * h**5) * (1 - q) ** 3
-    return float(2.0 * np.sum(F * r**2 / (density[pairs[:, 0]] * density[pairs[:, 1]])) / np.prod(L))
+    x = np.mod(np.asarray(x, float), L)
+    pairs = cKDTree(x, boxsize=L).query_pairs(h, output_type="ndarray")
+    return pairs, np.mod(x[pairs[:, 0]] - x[pairs[:, 1]] + 0.5 * L, L) - 0.5 * L

@@ -81,8 +81,8 @@ class Simulation:
         self.neighbours = VerletList(n, model.box, params.cutoff, params.skin, self.device)
         self.neighbours.grid.reserve(n)
         self.pressure_terms = wp.zeros(n, dtype=wp.vec2, device=self.device)
-        self._no_wall_pressure = wp.full(model.replica_count, (params.p0 - params.b) / params.density_ref**2,
-                                         dtype=float, device=self.device)  # p(d0)/d0², as without Walls
+        self._no_wall_pressure = wp.full(model.replica_count, params.reference_pressure_term, dtype=float,
+                                         device=self.device)
         self._order = wp.zeros(n, dtype=wp.int32, device=self.device)
         self._scratch = {dt: wp.zeros(n, dtype=dt, device=self.device) for dt in (wp.vec3, wp.float32, wp.int32)}
         self._capturing = False

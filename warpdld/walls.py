@@ -150,8 +150,8 @@ class Walls:
         self.drive_mean_velocity = wp.zeros(self.replica_count, dtype=wp.vec3, device=dev)
         self.pressure_sums = wp.zeros((self.replica_count, 2), dtype=wp.int64, device=dev)
         # p(d0)/d0² until (unless) matched to the fluid's mean
-        self.wall_pressure_term = wp.full(self.replica_count, (params.p0 - params.b) / params.density_ref**2,
-                                          dtype=float, device=dev)
+        self.wall_pressure_term = wp.full(self.replica_count, params.reference_pressure_term, dtype=float,
+                                          device=dev)
         self.shear_gain = settings.shear_gain * params.eta / (params.number_density * layer * params.cutoff)
         self.density_gain = settings.density_gain * params.mass * params.sound_speed**2 / b.density_layer_um
         # lateral PI, gains relative to the plant gain K = ⟨u_x⟩/F_x (lateral response taken equal to

@@ -15,7 +15,8 @@ import math
 import numpy as np
 
 from warpdld.errors import InputError
-from warpdld.fluid import choose_parameters, make_params
+from warpdld.fluid import choose_parameters, make_params, periodic_pairs
+from warpdld.kernels.sdpd_smoothing import smoothing_f_host
 from warpdld.model import fluid_box_positions, lattice_lengths, make_fluid_box, make_model, make_state
 from warpdld.simulation import Simulation
 
@@ -224,19 +225,13 @@ def _virial_pressure(x, v, density, params, lengths) -> float:
     """Mechanical pressure [k_BT/µm³] of a periodic snapshot (host, float64): kinetic Σ m v²/(3V) plus
     the virial of the conservative SDPD pair forces, (1/3V) Σ_pairs (p_i/d_i² + p_j/d_j²) F(r) r².
     Friction and noise add nothing on average at rest."""
-    from scipy.spatial import cKDTree
-
-    L = np.asarray(lengths, float)
     h = params.cutoff
-    x = np.mod(np.asarray(x, float), L)
-    pairs = cKDTree(x, boxsize=L).query_pairs(h, output_type="ndarray")
-    d = np.mod(x[pairs[:, 0]] - x[pairs[:, 1]] + 0.5 * L, L) - 0.5 * L
+    pairs, d = periodic_pairs(x, lengths, h)
     r2 = (d * d).sum(1)
-    q = np.sqrt(r2) / h
-    F = 315.0 / (4.0 * np.pi * h**5) * (1.0 - q) ** 2  # Lucy
+    F = smoothing_f_host(params.kernel, np.sqrt(r2), h)
     dens = np.asarray(density, float)
     pt = (params.p0 * (dens / params.density_ref) ** params.alpha - params.b) / dens**2
-    volume = float(np.prod(L))
+    volume = float(np.prod(lengths))
     kinetic = params.mass * (np.asarray(v, float) ** 2).sum() / (3.0 * volume)
     return kinetic + float(((pt[pairs[:, 0]] + pt[pairs[:, 1]]) * F * r2).sum() / (3.0 * volume))
 
@@ -363,8 +358,7 @@ def _pair_friction_decay_rate(x, params, density) -> float:
     h = params.cutoff
     pairs = cKDTree(x).query_pairs(h, output_type="ndarray")
     d = x[pairs[:, 0]] - x[pairs[:, 1]]
-    r = np.linalg.norm(d, axis=1)
-    F = 315.0 / (4.0 * np.pi * h**5) * (1.0 - r / h) ** 2
+    F = smoothing_f_host(params.kernel, np.linalg.norm(d, axis=1), h)
     w = F / (density[pairs[:, 0]] * density[pairs[:, 1]])
     perp2 = d[:, 0] ** 2 + d[:, 1] ** 2
     rel = x - x.mean(0)
