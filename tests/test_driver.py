@@ -62,7 +62,34 @@ def test_run_writes_documented_output(scene, tmp_path):
     assert meta["step"] == 40
 
 
-def test_resume_equals_uninterrupted_run(scene, tmp_path):
+# a small DLD cell (coarse fluid): the lateral drive's controller sets the body force's y part
+DLD_SCENE = """
+[geometry]
+kind = "dld"
+spacing_um = 10.5
+post_diameter_um = 7.5
+height_um = 4.0
+row_shift_um = 0.72
+[fluid]
+number_density_per_um3 = 3.0
+cutoff_um = 1.5
+[flow]
+target_umax_um_s = 1000.0
+[run]
+steps = 40
+checkpoint_interval = 20
+seed = 3
+[output]
+interval = 20
+fields = ["stats", "flow_field"]
+flow_average_start_step = 0
+"""
+
+
+@pytest.mark.parametrize("text", [SCENE, DLD_SCENE], ids=["plates", "dld"])
+def test_resume_equals_uninterrupted_run(text, tmp_path):
+    scene = str(tmp_path / "scene.toml")
+    open(scene, "w").write(text)
     assert _run(scene, tmp_path / "full") == 0
     assert _run(scene, tmp_path / "part", "-o", "run.steps=20") == 0
     assert _run(scene, tmp_path / "part", "--resume") == 0
@@ -71,6 +98,8 @@ def test_resume_equals_uninterrupted_run(scene, tmp_path):
     assert sorted(a) == sorted(b)
     for k in a:
         assert np.array_equal(a[k], b[k]), k
+    if text is DLD_SCENE:
+        assert a["model/replica_body_force"][0, 1] != 0.0
     with h5py.File(tmp_path / "full" / "out.h5") as fa, h5py.File(tmp_path / "part" / "out.h5") as fb:
         for name in ("stats/step", "stats/temperature_kT", "fields/flow_field/velocity_um_s"):
             assert np.array_equal(fa[name][()], fb[name][()]), name

@@ -204,6 +204,10 @@ def run_scene(scene, out_dir: str, device: str, resume: bool) -> int:
         if _resume_key(ck.get("config", {})) != _resume_key(scene_to_dict(scene)):
             raise InputError("--resume", out_dir, "a checkpoint of this scene (only run.steps, run.time_s "
                              "and run.checkpoint_interval may change)")
+        missing = sorted(set(_checkpoint_arrays(sim, samplers)) - set(arrays))
+        if missing:
+            raise InputError("--resume", out_dir, f"a checkpoint holding every array of this run (lacks "
+                             f"{', '.join(missing[:3])}: written by an older warpdld?)")
         _restore(sim, samplers, arrays, scene.run.seed)
         for one in samplers.values():  # the averaging window began where the first run put it
             if one is not None:

@@ -16,6 +16,9 @@ from warpdld.kernels.particle_types import FLUID_OUTER
 
 MODEL_PARTICLE_ARRAYS = ("particle_type", "particle_mass", "particle_inertia", "particle_replica",
                          "particle_id")
+# what a run changes in the Model: the particle arrays (permuted into cell order at rebuilds) and the
+# body force (its y component is the lateral drive's controller output)
+MODEL_MUTABLE_ARRAYS = MODEL_PARTICLE_ARRAYS + ("replica_body_force",)
 STATE_PARTICLE_ARRAYS = ("particle_x", "particle_v", "particle_omega", "particle_f", "particle_torque",
                          "particle_density")
 

@@ -21,8 +21,11 @@ Rebuild decision: every step a kernel sets a device flag when max |x − x_ref| 
 captured CUDA blocks (the default) the flag is raised early, at skin/4, and the host rebuilds between
 blocks: CUDA forbids allocation nodes in conditional graph bodies (Warp issue #866) and the hash-grid
 build allocates sort scratch, so an in-graph conditional rebuild (``graph_conditional=True``) fails
-to instantiate with Warp 1.19 on an H100. A displacement > skin/2 inside a block raises. Runs are
-reproducible from the seed for a given block length.
+to instantiate with Warp 1.19 on an H100. A block is launched only when the fastest particle would
+cover less than skin/4 in it; a particle can still accelerate past that guess (a wall reflection, a
+noise kick), so every mutable array is copied on the device before each block, and a block in which
+some particle passed skin/2 (list no longer exact) is undone and replayed uncaptured, step by step
+with the exact rebuild decision. Runs are reproducible from the seed for a given block length.
 """
 from __future__ import annotations
 
@@ -35,7 +38,7 @@ from warpdld.kernels.neighbours import VerletList, cell_order, max_speed, flag_l
 from warpdld.kernels.sdpd_density import compute_density
 from warpdld.kernels.sdpd_forces import eval_sdpd_forces
 from warpdld.kernels.sdpd_smoothing import KERNEL_KINDS
-from warpdld.model import MODEL_PARTICLE_ARRAYS, STATE_PARTICLE_ARRAYS, Model, State
+from warpdld.model import MODEL_MUTABLE_ARRAYS, MODEL_PARTICLE_ARRAYS, STATE_PARTICLE_ARRAYS, Model, State
 
 
 class Simulation:
@@ -52,13 +55,14 @@ class Simulation:
         graph_conditional: rebuild inside captured blocks by a conditional node (``wp.capture_if``);
             needs an allocation-free rebuild, which the hash grid is not (see the module docstring).
             False (default): blocks are captured without the rebuild, the flag is raised early
-            (displacement > skin/4) and the host rebuilds between blocks; a displacement > skin/2
-            inside a block (list no longer exact) raises.
+            (displacement > skin/4) and the host rebuilds between blocks; a block with a displacement
+            > skin/2 (list no longer exact) is undone and replayed uncaptured.
 
     Attributes:
         walls: set by the scene builder to an object of ``warpdld.walls`` (or None).
         neighbours: the ``VerletList`` (cutoff params.cutoff, skin params.skin).
         pressure_terms: vec2 [particle_count], (p/d² [k_BT µm³], 1/d [µm³]) of the last step.
+        replayed_blocks: captured blocks undone and replayed uncaptured (displacement > skin/2).
     """
 
     def __init__(self, model: Model, state: State, params, device=None, seed: int = 0,
@@ -87,6 +91,8 @@ class Simulation:
         self._scratch = {dt: wp.zeros(n, dtype=dt, device=self.device) for dt in (wp.vec3, wp.float32, wp.int32)}
         self._capturing = False
         self._graph = None
+        self._block_start = None  # [(array, device copy at the block's start)]
+        self.replayed_blocks = 0
         self._rebuild()
         self._compute_forces()
 
@@ -130,9 +136,10 @@ class Simulation:
         ``graph_warmup_steps`` steps of a run, uncaptured).
 
         Host-rebuild blocks (the default) are launched only while the fastest particle covers less
-        than skin/4 in a block, so that with the early flag at skin/4 no particle can pass skin/2
+        than skin/4 in a block, so that with the early flag at skin/4 no particle should pass skin/2
         before the host rebuilds; otherwise (e.g. the violent first steps from a lattice) the block's
-        steps run uncaptured, each with its exact rebuild decision."""
+        steps run uncaptured, each with its exact rebuild decision. A block in which a particle passed
+        skin/2 nevertheless is undone (device copies taken at its start) and replayed uncaptured."""
         warmup = 0
         if self.graph_steps > 0:  # the first steps of a run (forces of a fresh packing) run uncaptured
             warmup = min(n_steps, max(0, self.graph_warmup_steps - self.state.step))
@@ -151,12 +158,16 @@ class Simulation:
                     continue
                 if self.neighbours.capacity != self._graph_capacity:  # list reallocated by an
                     self._capture()  # uncaptured rebuild: the graph would read the freed arrays
+                if not self.graph_conditional:
+                    self.save_block_start()
                 wp.capture_launch(self._graph)
                 if not self.graph_conditional:
                     if int(self._violation.numpy()[0]):
-                        raise RuntimeError("a particle moved more than skin/2 inside a captured block "
-                                           "(graph_conditional=False): use fewer graph_steps or a larger skin")
-                    if int(self.neighbours.rebuild_flag.numpy()[0]):
+                        self.restore_block_start()
+                        self.replayed_blocks += 1
+                        for _ in range(self.graph_steps):
+                            self.step()
+                    elif int(self.neighbours.rebuild_flag.numpy()[0]):
                         self._rebuild()
             if self.neighbours.check_overflow():
                 raise RuntimeError(
@@ -164,6 +175,28 @@ class Simulation:
                     f"needed {int(self.neighbours.max_count.numpy()[0])}): rerun with graph_steps=0")
         for _ in range(n_steps - done):
             self.step()
+
+    def block_arrays(self) -> list:
+        """Every device array a step without a list rebuild changes: state, the drive's body force,
+        the list's flags, and the walls' and flow samplers' arrays (controllers, window sums,
+        counters)."""
+        arrays = [getattr(self.state, k) for k in STATE_PARTICLE_ARRAYS + ("step_counter",)]
+        arrays += [self.model.replica_body_force, self.neighbours.rebuild_flag, self._violation]
+        for owner in ([self.walls] + self.walls.samplers) if self.walls is not None else []:
+            arrays += [a for a in vars(owner).values() if isinstance(a, wp.array)]
+        return arrays
+
+    def save_block_start(self):
+        """Device copies of ``block_arrays()`` (allocated once)."""
+        if self._block_start is None or len(self._block_start) != len(self.block_arrays()):
+            self._block_start = [(a, wp.empty_like(a)) for a in self.block_arrays()]
+        for a, copy in self._block_start:
+            wp.copy(copy, a)
+
+    def restore_block_start(self):
+        """Put back the arrays saved by ``save_block_start``."""
+        for a, copy in self._block_start:
+            wp.copy(a, copy)
 
     @property
     def step_count(self) -> int:
@@ -228,7 +261,7 @@ class Simulation:
         """Everything a bit-exact resume needs: state, the (permuted) model arrays, the list's
         reference positions (the list is rebuilt from them, identically) and the seed."""
         d = {"state": self.state.to_numpy(), "seed": self.seed,
-             "model": {k: getattr(self.model, k).numpy().copy() for k in MODEL_PARTICLE_ARRAYS},
+             "model": {k: getattr(self.model, k).numpy().copy() for k in MODEL_MUTABLE_ARRAYS},
              "neighbour_x_ref": self.neighbours.x_ref.numpy().copy()}
         return d
 
@@ -236,7 +269,7 @@ class Simulation:
         if int(d["seed"]) != self.seed:
             raise ValueError(f"checkpoint seed {d['seed']} differs from the simulation's {self.seed}")
         self.state.assign(d["state"])
-        for k in MODEL_PARTICLE_ARRAYS:
+        for k in MODEL_MUTABLE_ARRAYS:
             getattr(self.model, k).assign(d["model"][k])
         x_ref = self.neighbours.x_ref
         x_ref.assign(d["neighbour_x_ref"])
