@@ -10,9 +10,11 @@ block values is reported beside each checked quantity.
 u = A z(h − z) + u_s: η_fit = n f/(2A) against the input η (5%),
 the slip u_s against u_max (2%), the number density of every 0.5 µm bin (the particle spacing) within
 one cutoff of a wall against the bulk (5%), and no particle may be inside a wall at the end. Full: 10 µm
-cube, n = 9 µm⁻³, r_c = 1 µm. Quick (CPU, ~2 min): a 4 µm cube at n = 9 µm⁻³, r_c = 1 µm; tolerances 10% on η
-and 5% on the slip (block standard errors 2-6%), 20% on the bin densities (a 4 × 4 × 0.5 µm bin holds
-72 particles of a packing that barely rearranges: Poisson scatter 12%, measured bin scatter ~6%).
+cube, n = 9 µm⁻³, r_c = 1 µm. Quick (CPU, ~3.5 min): a 5 µm cube at n = 9 µm⁻³, r_c = 1 µm (in a 4 µm
+cube, h/r_c = 4, the layers where the wall forces act make up half the channel and η_fit reads 1.10 η
+with the walls' pressure matched); tolerances 10% on η and 5% on the slip (block standard errors 2-6%),
+20% on the bin densities (a 5 × 5 × 0.5 µm bin holds 112 particles of a packing that barely
+rearranges: Poisson scatter 9%).
 
 ``stream-width --row-shift X``: the flow-only DLD cell (λ = 35, D = 25, G = 10, h = 10 µm, Δλ = X) at
 n = 9 µm⁻³, r_c = 1 µm (the production cutoff), started from the plate profile, 10 + 60 τ₁. 2β from the
@@ -168,7 +170,7 @@ def case_poiseuille(device: str, quick: bool, seed: int = 1, h5: str = "", numbe
     for key, value in (("--steps", steps), ("--density-gain", density_gain), ("--density-layers", density_layers)):
         if not value >= 0:
             raise InputError(key, value, "a value >= 0 (0: the default)")
-    lengths = (length,) * 3 if length else ((4.0, 4.0, 4.0) if quick else (10.0, 10.0, 10.0))
+    lengths = (length,) * 3 if length else ((5.0, 5.0, 5.0) if quick else (10.0, 10.0, 10.0))
     n = number_density or 9.0
     cutoff = cutoff or 1.0
     tol_eta, tol_slip, tol_density = (0.10, 0.05, 0.20) if quick else (0.05, 0.02, 0.05)
@@ -221,7 +223,8 @@ def case_poiseuille(device: str, quick: bool, seed: int = 1, h5: str = "", numbe
              "slip_blocks_over_umax": [round(float(f[2] / f[1]), 4) for f in fits],
              "eta_blocks_over_input": [round(float(f[0] / p.eta), 4) for f in fits],
              "density_gain": walls.settings.density_gain, "density_layers": walls.settings.density_layers,
-             "match_wall_pressure": walls.settings.match_wall_pressure}
+             "match_wall_pressure": walls.settings.match_wall_pressure,
+             "replayed_blocks": report["replayed_blocks"]}
     if h5:
         _write_h5(h5, scene, meta, sim.step_count, {"flow_field": (field, False)},
                   {"eta_fit": eta_fit, "u_max": u_max, "slip": slip})
@@ -303,7 +306,7 @@ def case_stream_width(device: str, quick: bool, row_shift: float = 2.4, seed: in
              "Re": summary["Re"], "Ma": summary["Ma"], "flow_angle_deg": summary["flow_angle_deg"],
              "standard_error_two_beta_um": _standard_error(two_beta_blocks) / scale,
              "particles_inside_walls": report["inside_now"], "reflections": report["reflections"],
-             "reflection_fallbacks": report["reflection_fallbacks"],
+             "reflection_fallbacks": report["reflection_fallbacks"], "replayed_blocks": report["replayed_blocks"],
              "lateral_force_over_axial": report["lateral_force"][0] / meta["body_force"]}
     if h5:
         _write_h5(h5, scene, meta, sim.step_count, {"flow_field": (cell_field, False),
