@@ -1,0 +1,558 @@
+"""Bounce-back of fluid particles at the moving membrane triangles, and inside/outside labelling.
+
+Within one step of length dt every point moves linearly in time s = t/dt ∈ [0, 1]: a fluid particle
+from x_old to x_new (its drift), a membrane vertex from X_old to X_new. With p, a, b, c interpolated,
+
+    f(s) = ((b - a) × (c - a)) · (p - a)        (a cubic in s; outward normals: f > 0 outside)
+
+vanishes when the particle lies in the plane of triangle (a, b, c). A crossing is the earliest root of
+f in (0, 1] at which the particle lies inside the triangle (barycentric weights ≥ -BARY_TOLERANCE),
+over all candidate triangles; the side σ = ±1 it came from is the sign of f just before the root (a
+particle may pass behind the plane of a triangle beside its edge and come back in front of it). While a
+particle that started within SIDE_BAND of the plane is still on that first stretch, its type decides σ
+(FLUID_INNER inside, FLUID_OUTER outside), so that float32 rounding between steps cannot flip it: one
+found a hair past the plane and heading away is bounced at s = 0, one heading back is left alone.
+Root finding: the turning points of the cubic split [0, 1] into monotone pieces, and the first piece
+that brackets a sign change is bisected to float32 resolution. Bisection rather than Newton steps: the
+bracket end kept has σ f > 0, so the contact point is on the particle's side, and degenerate
+(near-zero leading) coefficients need no special case. Every vector is interpolated as
+(1 - s) u_0 + s u_1 in coordinates relative to vertex a, exact at both ends, so the triangle at s = 1
+is bitwise the triangle at s = 0 of the next step; the particle is re-derived from its wrapped
+position, which may move it by the float32 rounding of its unwrapped coordinates (< 1e-5 µm up to
+|x| ~ 100 µm). SIDE_BAND and MEMBRANE_MARGIN therefore grow by ROUNDING (8 ulps) times the largest
+coordinate, so that they stay above that rounding for cells far from the origin.
+
+Bounce-back (Fedosov et al., Biophys. J. 98, 2215 (2010); Mirheo): the particle returns to the contact
+point at s_c, its velocity becomes v' = 2 u_w - v with u_w the triangle velocity there (barycentric
+interpolation of (X_new - X_old)/dt), and it moves on for (1 - s_c) dt with v'. It ends at least
+MEMBRANE_MARGIN from the contact triangle on its side. If that second leg crosses a triangle again
+(rare), the particle instead rides with the contact point to the end of the step and is put
+MEMBRANE_MARGIN off the triangle on its side (a fallback, counted). The momentum m (v' - v) is given
+back to the three vertices by the barycentric weights, summed in 64-bit fixed point with integer
+atomics, so a step is exact and independent of the order of the threads.
+
+Periodic box: membrane vertices are unwrapped (a cell stays contiguous), fluid positions wrapped.
+Every step each cell c gets the lattice image n_c that brings its centre into the box; the search
+mesh (one wp.Mesh for all cells) holds X_new - T(n_c), and a fluid particle is queried at each of its
+images x - T(k) within reach of the box (T(k) = k_x (Lx, s, 0) + k_y (0, Ly, 0) + k_z (0, 0, Lz), as
+in :mod:`neighbours`). The exact test runs in the cell's own frame, x + T(n_c - k), against X_old and
+X_new, so the search mesh's rounding never enters it. Box lengths must exceed a cell's extent plus the
+step's reach on every periodic axis. Cells and particles of different replicas never meet.
+
+Units: µm, τ, k_BT (mass k_BT τ²/µm², momentum k_BT τ/µm). Membrane vertex m (membrane-local id, all
+cells concatenated, cells contiguous) is particle ``vertex_offset + m`` of the particle arrays.
+"""
+import numpy as np
+import warp as wp
+
+from .neighbours import Box, _image_range, box_displacement, wrap_position
+from .particle_types import FLUID_INNER, FLUID_OUTER, is_fluid
+from .walls import fixed_point
+
+SIDE_BAND = wp.constant(1.0e-4)  # µm: within it the particle type, not the sign of f, says the side
+MEMBRANE_MARGIN = wp.constant(1.0e-5)  # µm: least distance of a bounced particle from its triangle
+ROUNDING = wp.constant(8.0 * 2.0**-23)  # both grow by 8 float32 ulps of the coordinates
+BARY_TOLERANCE = wp.constant(1.0e-5)  # barycentric slack: a path through an edge meets both triangles
+QUERY_MARGIN = wp.constant(1.0e-2)  # µm added to the candidate boxes (covers rounding of the shifts)
+BISECTION_STEPS = 24  # halvings of a monotone piece: float32 resolution of s
+#: Fixed-point quantum of the vertex impulse sums [k_BT τ/µm].
+IMPULSE_QUANTUM = 2.0**-32
+
+
+@wp.func
+def lattice_vector(k: wp.vec3i, box: Box) -> wp.vec3:
+    """T(k) [µm]: the translation of lattice image k (the DLD row shift rides on the x image)."""
+    return wp.vec3(float(k[0]) * box.lengths[0], float(k[0]) * box.shift + float(k[1]) * box.lengths[1],
+                   float(k[2]) * box.lengths[2])
+
+
+@wp.func
+def image_index(p: wp.vec3, box: Box) -> wp.vec3i:
+    """The lattice image k with p - T(k) in the box (0 along bounded axes)."""
+    kx = int(0)
+    if box.periodic[0] == 1:
+        kx = int(wp.floor(p[0] / box.lengths[0]))
+    ky = int(0)
+    if box.periodic[1] == 1:
+        ky = int(wp.floor((p[1] - float(kx) * box.shift) / box.lengths[1]))
+    kz = int(0)
+    if box.periodic[2] == 1:
+        kz = int(wp.floor(p[2] / box.lengths[2]))
+    return wp.vec3i(kx, ky, kz)
+
+
+@wp.func
+def rounding_length(p: wp.vec3) -> float:
+    """[µm] 8 float32 ulps of the largest coordinate of p: how far rounding may move a point there."""
+    return ROUNDING * wp.max(wp.abs(p[0]), wp.max(wp.abs(p[1]), wp.abs(p[2])))
+
+
+@wp.func
+def moving_volume(e1_0: wp.vec3, e1_1: wp.vec3, e2_0: wp.vec3, e2_1: wp.vec3, q_0: wp.vec3, q_1: wp.vec3,
+                  s: float) -> float:
+    """f(s) [µm³] from the edges e1 = b - a, e2 = c - a and q = p - a at s = 0 and 1 (exact there)."""
+    r = 1.0 - s
+    return wp.dot(wp.cross(r * e1_0 + s * e1_1, r * e2_0 + s * e2_1), r * q_0 + s * q_1)
+
+
+@wp.func
+def turning_points(k1: float, k2: float, k3: float) -> wp.vec2:
+    """Roots in (0, 1) of k1 + 2 k2 s + 3 k3 s² (the derivative of the cubic), ascending; 1 = none."""
+    scale = wp.max(wp.abs(k1), wp.max(wp.abs(k2), wp.abs(k3)))
+    r0 = float(1.0)
+    r1 = float(1.0)
+    if scale > 0.0:
+        a = 3.0 * k3 / scale
+        b = 2.0 * k2 / scale
+        c = k1 / scale
+        if a == 0.0:
+            if b != 0.0:
+                r0 = -c / b
+        else:
+            disc = b * b - 4.0 * a * c
+            if disc >= 0.0:
+                q = -0.5 * (b + wp.sign(b) * wp.sqrt(disc))  # no cancellation; a ≈ 0 gives r0 far out
+                if q != 0.0:
+                    r0 = q / a
+                    r1 = c / q
+    if r0 <= 0.0 or r0 >= 1.0:
+        r0 = 1.0
+    if r1 <= 0.0 or r1 >= 1.0:
+        r1 = 1.0
+    return wp.vec2(wp.min(r0, r1), wp.max(r0, r1))
+
+
+@wp.func
+def barycentric(e1: wp.vec3, e2: wp.vec3, q: wp.vec3) -> wp.vec3:
+    """Weights of a, b, c of the projection of a + q onto the triangle plane (-1s if degenerate)."""
+    d00 = wp.dot(e1, e1)
+    d01 = wp.dot(e1, e2)
+    d11 = wp.dot(e2, e2)
+    d20 = wp.dot(q, e1)
+    d21 = wp.dot(q, e2)
+    den = d00 * d11 - d01 * d01
+    if den <= 0.0:
+        return wp.vec3(-1.0, -1.0, -1.0)
+    wb = (d11 * d20 - d01 * d21) / den
+    wc = (d00 * d21 - d01 * d20) / den
+    return wp.vec3(1.0 - wb - wc, wb, wc)
+
+
+@wp.func
+def triangle_crossing(a0: wp.vec3, b0: wp.vec3, c0: wp.vec3, a1: wp.vec3, b1: wp.vec3, c1: wp.vec3,
+                      p0: wp.vec3, p1: wp.vec3, side_hint: float, band: float):
+    """(s, weights, σ): earliest crossing s ∈ [0, 1] of the path p0 → p1 through the moving triangle
+    (a0, b0, c0) → (a1, b1, c1), or s = -1; weights of a, b, c at contact; σ = ±1 the side the particle
+    came from (side_hint while it is within ``band`` [µm] of the plane it started next to)."""
+    e1_0 = b0 - a0
+    e2_0 = c0 - a0
+    q_0 = p0 - a0
+    e1_1 = b1 - a1
+    e2_1 = c1 - a1
+    q_1 = p1 - a1
+    n0 = wp.cross(e1_0, e2_0)
+    f_lo = wp.dot(n0, q_0)
+    in_band = wp.abs(f_lo) < band * wp.length(n0)
+    de1 = e1_1 - e1_0
+    de2 = e2_1 - e2_0
+    dq = q_1 - q_0
+    n1 = wp.cross(e1_0, de2) + wp.cross(de1, e2_0)
+    n2 = wp.cross(de1, de2)
+    turns = turning_points(wp.dot(n0, dq) + wp.dot(n1, q_0), wp.dot(n1, dq) + wp.dot(n2, q_0), wp.dot(n2, dq))
+    ends = wp.vec3(turns[0], turns[1], 1.0)
+    s_found = float(-1.0)
+    w_found = wp.vec3(0.0)
+    sigma_found = side_hint
+    s_lo = float(0.0)
+    for piece in range(3):
+        s_hi = ends[piece]
+        if s_found < 0.0 and s_hi > s_lo:
+            f_hi = moving_volume(e1_0, e1_1, e2_0, e2_1, q_0, q_1, s_hi)
+            near_start = piece == 0 and in_band
+            sigma = wp.sign(f_lo)  # f is monotone on the piece: its side before any root in it
+            if near_start:
+                sigma = side_hint
+            g_lo = sigma * f_lo
+            g_hi = sigma * f_hi
+            s_c = float(-1.0)
+            if g_lo > 0.0 and g_hi <= 0.0:
+                lo = s_lo
+                hi = s_hi
+                for _ in range(BISECTION_STEPS):
+                    mid = 0.5 * (lo + hi)
+                    if sigma * moving_volume(e1_0, e1_1, e2_0, e2_1, q_0, q_1, mid) > 0.0:
+                        lo = mid
+                    else:
+                        hi = mid
+                s_c = lo
+            elif near_start and g_lo <= 0.0 and g_hi < g_lo:  # a hair past the plane, heading away
+                s_c = 0.0
+            if s_c >= 0.0:
+                r = 1.0 - s_c
+                w = barycentric(r * e1_0 + s_c * e1_1, r * e2_0 + s_c * e2_1, r * q_0 + s_c * q_1)
+                if wp.min(w) >= -BARY_TOLERANCE:
+                    s_found = s_c
+                    w_found = w
+                    sigma_found = sigma
+            s_lo = s_hi
+            f_lo = f_hi
+    return s_found, w_found, sigma_found
+
+
+@wp.func
+def earliest_crossing(
+    mesh: wp.uint64,
+    start: wp.vec3,
+    frame: wp.vec3i,
+    path: wp.vec3,
+    s_start: float,
+    side_hint: float,
+    replica: int,
+    tri_vertices: wp.array2d(dtype=wp.int32),
+    vertex_cell: wp.array(dtype=wp.int32),
+    cell_image: wp.array(dtype=wp.vec3i),
+    particle_replica: wp.array(dtype=wp.int32),
+    vertex_offset: int,
+    x_old: wp.array(dtype=wp.vec3),
+    x: wp.array(dtype=wp.vec3),
+    inflate: float,
+    box: Box,
+):
+    """(s, triangle, weights, σ) of the earliest crossing of the path start → start + path, taken over
+    step times s_start → 1, by a triangle of the same replica (triangle -1 and s = 2 if none). start is
+    given in lattice frame ``frame`` (search-mesh coordinates + T(frame)); s is the step time."""
+    q = start - lattice_vector(frame, box)
+    lower = wp.min(q, q + path) - wp.vec3(inflate)
+    upper = wp.max(q, q + path) + wp.vec3(inflate)
+    query = wp.mesh_query_aabb(mesh, lower, upper)
+    t = int(0)
+    best_s = float(2.0)
+    best_t = int(-1)
+    best_w = wp.vec3(0.0)
+    best_sigma = float(0.0)
+    while wp.mesh_query_aabb_next(query, t):
+        ia = tri_vertices[t, 0]
+        if particle_replica[vertex_offset + ia] != replica:
+            continue
+        ib = tri_vertices[t, 1]
+        ic = tri_vertices[t, 2]
+        p0 = start + lattice_vector(cell_image[vertex_cell[ia]] - frame, box)
+        xa = x_old[vertex_offset + ia]
+        xb = x_old[vertex_offset + ib]
+        xc = x_old[vertex_offset + ic]
+        ya = x[vertex_offset + ia]
+        yb = x[vertex_offset + ib]
+        yc = x[vertex_offset + ic]
+        s, w, sigma = triangle_crossing(xa + s_start * (ya - xa), xb + s_start * (yb - xb), xc + s_start * (yc - xc),
+                                        ya, yb, yc, p0, p0 + path, side_hint, SIDE_BAND + rounding_length(p0))
+        if s >= 0.0:
+            s_step = s_start + s * (1.0 - s_start)
+            if s_step < best_s or (s_step == best_s and t < best_t):
+                best_s = s_step
+                best_t = t
+                best_w = w
+                best_sigma = sigma
+    return best_s, best_t, best_w, best_sigma
+
+
+@wp.kernel
+def measure_cells(
+    x_old: wp.array(dtype=wp.vec3),
+    x: wp.array(dtype=wp.vec3),
+    vertex_offset: int,
+    cell_vertex_offsets: wp.array(dtype=wp.int32),
+    box: Box,
+    # outputs
+    cell_image: wp.array(dtype=wp.vec3i),
+    step_extent: wp.array(dtype=float),
+):
+    """Per cell: the lattice image n_c of its centre (mean of X_old); step_extent[0] = max distance
+    [µm] of a vertex (old or new) from its cell centre, step_extent[1] = max vertex displacement [µm]
+    (both atomic maxima, order independent; zero them first)."""
+    c = wp.tid()
+    first = cell_vertex_offsets[c]
+    last = cell_vertex_offsets[c + 1]
+    centre = wp.vec3(0.0)
+    for m in range(first, last):
+        centre = centre + x_old[vertex_offset + m]
+    centre = centre / float(last - first)
+    radius = float(0.0)
+    displacement = float(0.0)
+    for m in range(first, last):
+        xo = x_old[vertex_offset + m]
+        xn = x[vertex_offset + m]
+        radius = wp.max(radius, wp.max(wp.length(xo - centre), wp.length(xn - centre)))
+        displacement = wp.max(displacement, wp.length(xn - xo))
+    cell_image[c] = image_index(centre, box)
+    wp.atomic_max(step_extent, 0, radius)
+    wp.atomic_max(step_extent, 1, displacement)
+
+
+@wp.kernel
+def wrap_cells(
+    x: wp.array(dtype=wp.vec3),
+    vertex_offset: int,
+    vertex_cell: wp.array(dtype=wp.int32),
+    cell_image: wp.array(dtype=wp.vec3i),
+    box: Box,
+    # outputs
+    points: wp.array(dtype=wp.vec3),
+):
+    """Search-mesh point of vertex m: X - T(n_c) [µm], its cell brought into the box as a whole."""
+    m = wp.tid()
+    points[m] = x[vertex_offset + m] - lattice_vector(cell_image[vertex_cell[m]], box)
+
+
+@wp.kernel
+def bounce_off_membranes(
+    mesh: wp.uint64,
+    particle_type: wp.array(dtype=wp.int32),
+    particle_replica: wp.array(dtype=wp.int32),
+    particle_mass: wp.array(dtype=float),
+    x_old: wp.array(dtype=wp.vec3),
+    tri_vertices: wp.array2d(dtype=wp.int32),
+    vertex_cell: wp.array(dtype=wp.int32),
+    vertex_offset: int,
+    cell_image: wp.array(dtype=wp.vec3i),
+    step_extent: wp.array(dtype=float),
+    box: Box,
+    dt: float,
+    impulse_quantum: float,
+    # outputs
+    x: wp.array(dtype=wp.vec3),
+    v: wp.array(dtype=wp.vec3),
+    vertex_impulse_fixed: wp.array2d(dtype=wp.int64),
+    counters: wp.array(dtype=wp.int64),
+):
+    """One thread per particle: a fluid particle whose drift x_old → x [µm] crosses a moving triangle
+    (vertices x_old → x at ``vertex_offset + m``) is bounced back (module docstring); x, v [µm/τ]
+    updated in place, -m Δv [k_BT τ/µm] added to the triangle's vertices in ``vertex_impulse_fixed``
+    [vertex_count, 3] (units of impulse_quantum). counters[0] += bounces, counters[1] += fallbacks."""
+    i = wp.tid()
+    kind = particle_type[i]
+    if not is_fluid(kind):
+        return
+    xo = x_old[i]
+    path = box_displacement(x[i] - xo, box)
+    side = float(1.0)
+    if kind == FLUID_INNER:
+        side = -1.0
+    replica = particle_replica[i]
+    inflate = step_extent[1] + QUERY_MARGIN
+    reach = step_extent[0] + wp.length(path) + inflate
+    best_s = float(2.0)
+    best_t = int(-1)
+    best_w = wp.vec3(0.0)
+    best_sigma = float(0.0)
+    best_frame = wp.vec3i(0, 0, 0)
+    ax = _image_range(xo[0], reach, box.lengths[0], box.periodic[0])
+    for a in range(ax[0], ax[1] + 1):
+        ay = _image_range(xo[1] - float(a) * box.shift, reach, box.lengths[1], box.periodic[1])
+        for b in range(ay[0], ay[1] + 1):
+            az = _image_range(xo[2], reach, box.lengths[2], box.periodic[2])
+            for c in range(az[0], az[1] + 1):
+                frame = wp.vec3i(a, b, c)
+                s, t, w, sigma = earliest_crossing(mesh, xo, frame, path, 0.0, side, replica, tri_vertices,
+                                                   vertex_cell, cell_image, particle_replica, vertex_offset,
+                                                   x_old, x, inflate, box)
+                if t >= 0 and (s < best_s or (s == best_s and t < best_t)):
+                    best_s = s
+                    best_t = t
+                    best_w = w
+                    best_sigma = sigma
+                    best_frame = frame
+    if best_t < 0:
+        return
+    la = tri_vertices[best_t, 0]
+    lb = tri_vertices[best_t, 1]
+    lc = tri_vertices[best_t, 2]
+    ia = vertex_offset + la
+    ib = vertex_offset + lb
+    ic = vertex_offset + lc
+    w = wp.max(best_w, wp.vec3(0.0))
+    w = w / (w[0] + w[1] + w[2])
+    cell_frame = cell_image[vertex_cell[la]]
+    to_cell = lattice_vector(cell_frame - best_frame, box)
+    contact = xo + to_cell + best_s * path
+    wall_velocity = (w[0] * (x[ia] - x_old[ia]) + w[1] * (x[ib] - x_old[ib]) + w[2] * (x[ic] - x_old[ic])) / dt
+    vi = v[i]
+    v_new = 2.0 * wall_velocity - vi
+    p = contact + ((1.0 - best_s) * dt) * v_new
+    normal = best_sigma * wp.normalize(wp.cross(x[ib] - x[ia], x[ic] - x[ia]))  # at s = 1, towards the particle
+    _s, again, _w, _sigma = earliest_crossing(mesh, contact, cell_frame, p - contact, best_s, best_sigma, replica,
+                                              tri_vertices, vertex_cell, cell_image, particle_replica,
+                                              vertex_offset, x_old, x, inflate, box)
+    margin = MEMBRANE_MARGIN + rounding_length(contact)
+    if again >= 0:
+        p = w[0] * x[ia] + w[1] * x[ib] + w[2] * x[ic] + margin * normal
+        wp.atomic_add(counters, 1, wp.int64(1))
+    else:
+        h = wp.dot(normal, p - x[ia])
+        if wp.abs(h) < margin:  # ended (almost) on the contact plane: a late contact
+            p = p + (margin - h) * normal
+    x[i] = wrap_position(p - to_cell, box)
+    v[i] = v_new
+    dp = particle_mass[i] * (v_new - vi)
+    for k in range(3):
+        total = fixed_point(-dp[k], impulse_quantum)
+        ja = fixed_point(-w[0] * dp[k], impulse_quantum)
+        jb = fixed_point(-w[1] * dp[k], impulse_quantum)
+        wp.atomic_add(vertex_impulse_fixed, la, k, ja)
+        wp.atomic_add(vertex_impulse_fixed, lb, k, jb)
+        wp.atomic_add(vertex_impulse_fixed, lc, k, total - ja - jb)  # the three sum exactly to -Δp
+    wp.atomic_add(counters, 0, wp.int64(1))
+
+
+@wp.kernel
+def apply_vertex_impulses(
+    vertex_offset: int,
+    particle_mass: wp.array(dtype=float),
+    impulse_quantum: float,
+    # outputs
+    vertex_impulse_fixed: wp.array2d(dtype=wp.int64),
+    v: wp.array(dtype=wp.vec3),
+):
+    """v [µm/τ] of membrane vertex tid += its summed impulse / mass; the sums are cleared."""
+    m = wp.tid()
+    j = wp.vec3(float(vertex_impulse_fixed[m, 0]), float(vertex_impulse_fixed[m, 1]),
+                float(vertex_impulse_fixed[m, 2]))
+    if j == wp.vec3(0.0):
+        return
+    v[vertex_offset + m] = v[vertex_offset + m] + (impulse_quantum / particle_mass[vertex_offset + m]) * j
+    for k in range(3):
+        vertex_impulse_fixed[m, k] = wp.int64(0)
+
+
+@wp.kernel
+def mark_fluid_outer(particle_type: wp.array(dtype=wp.int32)):
+    """Every fluid particle FLUID_OUTER: the labelling then marks those inside a cell."""
+    i = wp.tid()
+    if is_fluid(particle_type[i]):
+        particle_type[i] = FLUID_OUTER
+
+
+@wp.kernel
+def mark_fluid_inside(
+    mesh: wp.uint64,
+    x: wp.array(dtype=wp.vec3),
+    particle_replica: wp.array(dtype=wp.int32),
+    replica: int,
+    step_extent: wp.array(dtype=float),
+    box: Box,
+    # outputs
+    particle_type: wp.array(dtype=wp.int32),
+):
+    """FLUID_INNER for the fluid particles of ``replica`` inside a cell of ``mesh`` (search-mesh
+    coordinates, built with winding-number support): generalised winding number > 1/2 at an image."""
+    i = wp.tid()
+    if not is_fluid(particle_type[i]) or particle_replica[i] != replica:
+        return
+    xi = x[i]
+    reach = step_extent[0] + QUERY_MARGIN
+    ax = _image_range(xi[0], reach, box.lengths[0], box.periodic[0])
+    for a in range(ax[0], ax[1] + 1):
+        ay = _image_range(xi[1] - float(a) * box.shift, reach, box.lengths[1], box.periodic[1])
+        for b in range(ay[0], ay[1] + 1):
+            az = _image_range(xi[2], reach, box.lengths[2], box.periodic[2])
+            for c in range(az[0], az[1] + 1):
+                q = xi - lattice_vector(wp.vec3i(a, b, c), box)
+                hit = wp.mesh_query_point_sign_winding_number(mesh, q, 2.0 * reach)
+                if hit.result and hit.sign < 0.0:
+                    particle_type[i] = FLUID_INNER
+
+
+def _mesh_indices(triangles: np.ndarray, device) -> wp.array:
+    """Triangle indices flattened for wp.Mesh, int32 [3 n_tri]."""
+    return wp.array(np.ascontiguousarray(triangles, dtype=np.int32).ravel(), dtype=wp.int32, device=device)
+
+
+class MembraneBounce:
+    """Bounce-back at the membranes of all cells, and the inside/outside labelling of the fluid.
+
+    Args:
+        tri_vertices: membrane-local vertex ids of every triangle of every cell, [n_tri, 3] int
+            (numpy or wp.array, e.g. ``MembraneModel.tri_vertices``), outward oriented.
+        vertex_cell: cell of each membrane vertex, [vertex_count] int, non-decreasing (cells contiguous).
+        vertex_offset: particle index of membrane vertex 0.
+        box: the simulation :class:`~neighbours.Box`.
+        impulse_quantum: fixed-point quantum of the vertex impulse sums [k_BT τ/µm].
+
+    Attributes:
+        counters: int64 [2]: bounces, fallbacks (accumulated; zero them to restart the count).
+        vertex_impulse_fixed: int64 [vertex_count, 3], impulse sums of a step (cleared when applied).
+        mesh: wp.Mesh of the cells in search coordinates, built by the first ``bounce`` (which therefore
+            must run outside CUDA graph capture), refitted by later ones.
+    """
+
+    def __init__(self, tri_vertices, vertex_cell, vertex_offset: int, box: Box, device="cpu",
+                 impulse_quantum: float = IMPULSE_QUANTUM):
+        self.device = wp.get_device(device)
+        tri = np.asarray(tri_vertices.numpy() if isinstance(tri_vertices, wp.array) else tri_vertices)
+        cell = np.asarray(vertex_cell.numpy() if isinstance(vertex_cell, wp.array) else vertex_cell)
+        if np.any(np.diff(cell) < 0) or cell[0] != 0:
+            raise ValueError("vertex_cell must be non-decreasing from 0 (each cell's vertices contiguous)")
+        self.box, self.vertex_offset, self.impulse_quantum = box, int(vertex_offset), float(impulse_quantum)
+        self.vertex_count, self.cell_count = len(cell), int(cell[-1]) + 1
+        self._tri = tri.astype(np.int32)
+        self._tri_cell = cell[self._tri[:, 0]]
+        self._cell_first = np.concatenate([[0], np.cumsum(np.bincount(cell, minlength=self.cell_count))])
+        arr = lambda a, dtype=wp.int32: wp.array(np.ascontiguousarray(a), dtype=dtype, device=self.device)  # noqa: E731
+        self.tri_vertices = arr(self._tri)
+        self.vertex_cell = arr(cell.astype(np.int32))
+        self.cell_vertex_offsets = arr(self._cell_first.astype(np.int32))
+        self.cell_image = wp.zeros(self.cell_count, dtype=wp.vec3i, device=self.device)
+        self.step_extent = wp.zeros(2, dtype=float, device=self.device)
+        self.points = wp.zeros(self.vertex_count, dtype=wp.vec3, device=self.device)
+        self.vertex_impulse_fixed = wp.zeros((self.vertex_count, 3), dtype=wp.int64, device=self.device)
+        self.counters = wp.zeros(2, dtype=wp.int64, device=self.device)
+        self.mesh = None
+
+    def _measure(self, x_old: wp.array, x: wp.array, points: wp.array):
+        self.step_extent.zero_()
+        wp.launch(measure_cells, self.cell_count,
+                  inputs=[x_old, x, self.vertex_offset, self.cell_vertex_offsets, self.box],
+                  outputs=[self.cell_image, self.step_extent], device=self.device)
+        wp.launch(wrap_cells, self.vertex_count,
+                  inputs=[x, self.vertex_offset, self.vertex_cell, self.cell_image, self.box],
+                  outputs=[points], device=self.device)
+
+    def bounce(self, particle_type: wp.array, particle_replica: wp.array, particle_mass: wp.array,
+               x_old: wp.array, x: wp.array, v: wp.array, dt: float):
+        """Bounce the fluid particles of one step [dt τ] off the membranes and give the momentum to the
+        vertices (their v changes by impulse / mass).
+
+        Args (per particle, [particle_count]): particle_type, particle_replica int32; particle_mass
+        [k_BT τ²/µm²]; x_old [µm] positions at the start of the step (membrane vertices included);
+        x [µm] positions after the drift, fluid wrapped into the box, updated in place; v [µm/τ] the
+        velocities of the drift, updated in place (bounced fluid particles, membrane vertices).
+        """
+        self._measure(x_old, x, self.points)
+        if self.mesh is None:
+            self.mesh = wp.Mesh(points=self.points, indices=_mesh_indices(self._tri, self.device))
+        else:
+            self.mesh.refit()
+        wp.launch(bounce_off_membranes, len(particle_type),
+                  inputs=[self.mesh.id, particle_type, particle_replica, particle_mass, x_old, self.tri_vertices,
+                          self.vertex_cell, self.vertex_offset, self.cell_image, self.step_extent, self.box,
+                          float(dt), self.impulse_quantum],
+                  outputs=[x, v, self.vertex_impulse_fixed, self.counters], device=self.device)
+        wp.launch(apply_vertex_impulses, self.vertex_count,
+                  inputs=[self.vertex_offset, particle_mass, self.impulse_quantum],
+                  outputs=[self.vertex_impulse_fixed, v], device=self.device)
+
+    def label_fluid(self, particle_type: wp.array, particle_replica: wp.array, x: wp.array):
+        """Set every fluid particle's type to FLUID_INNER if it lies inside a cell of its replica at the
+        current vertex positions x [µm], else FLUID_OUTER (the cytosol fill; synchronises the host)."""
+        points = wp.zeros(self.vertex_count, dtype=wp.vec3, device=self.device)
+        self._measure(x, x, points)
+        wp.launch(mark_fluid_outer, len(particle_type), inputs=[particle_type], device=self.device)
+        cell_replica = particle_replica.numpy()[self.vertex_offset + self._cell_first[:-1]]
+        tri_replica = cell_replica[self._tri_cell]
+        meshes = []  # alive until the launches are done
+        for replica in np.unique(cell_replica):
+            meshes.append(wp.Mesh(points=points, indices=_mesh_indices(self._tri[tri_replica == replica], self.device),
+                                  support_winding_number=True))
+            wp.launch(mark_fluid_inside, len(particle_type),
+                      inputs=[meshes[-1].id, x, particle_replica, int(replica), self.step_extent, self.box],
+                      outputs=[particle_type], device=self.device)
+        wp.synchronize_device(self.device)
