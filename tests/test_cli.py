@@ -153,6 +153,16 @@ def test_validate_exit_codes_and_table(fake_cases, capsys):
     assert capsys.readouterr().err == "warpdld: CASE: got 'nope', expected one of bad, good\n"
 
 
+def test_validate_without_scipy_names_the_extra(fake_cases, capsys, monkeypatch):
+    import importlib.util
+
+    find_spec = importlib.util.find_spec
+    monkeypatch.setattr(importlib.util, "find_spec", lambda name, *a: None if name == "scipy" else find_spec(name, *a))
+    assert cli.main(["validate", "good", "--device", "cpu"]) == 2
+    assert capsys.readouterr().err == ("warpdld: validate: got 'good', expected scipy installed: "
+                                       "python3 -m pip install '.[validate]'\n")
+
+
 @pytest.mark.parametrize("args, expected", [
     (["--row-shfit", "3"], "warpdld: --row-shfit: got '3', expected an option of this case; did you "
                                    "mean --row-shift?"),

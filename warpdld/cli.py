@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import argparse
 import difflib
+import importlib.util
 import inspect
 import json
 import os
@@ -170,6 +171,8 @@ def _validate(args, extra) -> int:
         raise InputError("CASE", args.case, "one of " + ", ".join(names))
     case = validate.get_case(args.case)
     options = _case_options(case, extra)
+    if importlib.util.find_spec("scipy") is None:  # the cases' host-side fits and pair searches
+        raise InputError("validate", args.case, "scipy installed: python3 -m pip install '.[validate]'")
     rows = case(device, args.quick, **options)
     if args.json:
         for row in rows:

@@ -18,7 +18,7 @@ import warp as wp
 
 from warpdld.errors import InputError
 from warpdld.kernels.sdpd_forces import SDPDCoefficients
-from warpdld.kernels.sdpd_smoothing import KERNEL_KINDS, smoothing_f_host, smoothing_f_integral
+from warpdld.kernels.sdpd_smoothing import KERNEL_KINDS, smoothing_f_integral
 from warpdld.units import K_B, UnitSystem
 
 #: friction_rate · dt of the default time step (DPD-VV). T_trans, T_rot stay within 0.3 % of k_BT up to
@@ -240,18 +240,6 @@ def choose_parameters(number_density: float = 9.0, eta_phys_Pas: float = 1.2e-3,
         "neighbours_within_cutoff": 4.0 / 3.0 * math.pi * cutoff_um**3 * number_density,
     }
     return params, units, report
-
-
-def mean_second_moment(x: np.ndarray, density: np.ndarray, lengths, kernel: str, h: float) -> float:
-    """X = (1/V) Σ_i Σ_{j≠i} F_ij r_ij² / (d_i d_j) on the host (float64, periodic box, no shift).
-
-    The shear viscosity of the discrete dissipative term is η·X/3 when the particles follow an
-    affine flow (the continuum limit has X = 3). A diagnostic of the discretisation.
-    """
-    pairs, d = periodic_pairs(x, lengths, h)
-    r = np.linalg.norm(d, axis=1)
-    F = smoothing_f_host(kernel, r, h)
-    return float(2.0 * np.sum(F * r**2 / (density[pairs[:, 0]] * density[pairs[:, 1]])) / np.prod(lengths))
 
 
 def periodic_pairs(x: np.ndarray, lengths, h: float):
