@@ -43,12 +43,17 @@ def main():
     nz = cell.count.shape[2]
     mid = cell.velocity[:, :, nz // 2 - 1:nz // 2 + 1].mean(axis=2)
     x, y = cell.centres(0), cell.centres(1)
+    # bins cut by the post hold few particles whose mean is noise: show only bins with at least a
+    # quarter of the median sample count (the rest, and the post itself, blank)
+    samples = cell.count[:, :, nz // 2 - 1:nz // 2 + 1].sum(axis=2)
+    sparse = samples < 0.25 * np.median(samples[samples > 0])
+    mid[sparse] = np.nan
     speed = np.hypot(mid[..., 0], mid[..., 1])
     fig, ax = plt.subplots(figsize=(6.2, 5.2))
     im = ax.pcolormesh(x, y, speed.T, shading="auto", cmap="viridis")
     step = max(1, len(x) // 18)
     ax.quiver(x[::step], y[::step], mid[::step, ::step, 0].T, mid[::step, ::step, 1].T, color="w", scale_units="xy",
-              angles="xy", scale=speed.max() / (step * cell.bin_um[0]))
+              angles="xy", scale=np.nanmax(speed) / (step * cell.bin_um[0]))
     t = np.linspace(0, 2 * np.pi, 200)
     ax.plot(0.5 * lam + 0.5 * diameter * np.cos(t), 0.5 * lam + 0.5 * diameter * np.sin(t), "w-", lw=1)
     ax.axvline(0.5 * lam, color="r", ls=":", lw=1)
