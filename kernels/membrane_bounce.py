@@ -45,7 +45,7 @@ cells concatenated, cells contiguous) is particle ``vertex_offset + m`` of the p
 import numpy as np
 import warp as wp
 
-from .neighbours import Box, _image_range, box_displacement, wrap_position
+from .neighbours import Box, image_range, box_displacement, wrap_position
 from .particle_types import FLUID_INNER, FLUID_OUTER, is_fluid
 from .walls import fixed_point
 
@@ -345,11 +345,11 @@ def bounce_off_membranes(
     best_w = wp.vec3(0.0)
     best_sigma = float(0.0)
     best_frame = wp.vec3i(0, 0, 0)
-    ax = _image_range(xo[0], reach, box.lengths[0], box.periodic[0])
+    ax = image_range(xo[0], reach, box.lengths[0], box.periodic[0])
     for a in range(ax[0], ax[1] + 1):
-        ay = _image_range(xo[1] - float(a) * box.shift, reach, box.lengths[1], box.periodic[1])
+        ay = image_range(xo[1] - float(a) * box.shift, reach, box.lengths[1], box.periodic[1])
         for b in range(ay[0], ay[1] + 1):
-            az = _image_range(xo[2], reach, box.lengths[2], box.periodic[2])
+            az = image_range(xo[2], reach, box.lengths[2], box.periodic[2])
             for c in range(az[0], az[1] + 1):
                 frame = wp.vec3i(a, b, c)
                 s, t, w, sigma = earliest_crossing(mesh, xo, frame, path, 0.0, side, replica, tri_vertices,
@@ -449,11 +449,11 @@ def mark_fluid_inside(
         return
     xi = x[i]
     reach = step_extent[0] + QUERY_MARGIN
-    ax = _image_range(xi[0], reach, box.lengths[0], box.periodic[0])
+    ax = image_range(xi[0], reach, box.lengths[0], box.periodic[0])
     for a in range(ax[0], ax[1] + 1):
-        ay = _image_range(xi[1] - float(a) * box.shift, reach, box.lengths[1], box.periodic[1])
+        ay = image_range(xi[1] - float(a) * box.shift, reach, box.lengths[1], box.periodic[1])
         for b in range(ay[0], ay[1] + 1):
-            az = _image_range(xi[2], reach, box.lengths[2], box.periodic[2])
+            az = image_range(xi[2], reach, box.lengths[2], box.periodic[2])
             for c in range(az[0], az[1] + 1):
                 q = xi - lattice_vector(wp.vec3i(a, b, c), box)
                 hit = wp.mesh_query_point_sign_winding_number(mesh, q, 2.0 * reach)

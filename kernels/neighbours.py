@@ -81,7 +81,7 @@ def wrap_position(x: wp.vec3, box: Box) -> wp.vec3:
 
 
 @wp.func
-def _image_range(q: float, r: float, L: float, periodic: wp.int32) -> wp.vec2i:
+def image_range(q: float, r: float, L: float, periodic: wp.int32) -> wp.vec2i:
     """Image indices n for which q - n L lies within r of [0, L)."""
     if periodic == 0:
         return wp.vec2i(0, 0)
@@ -120,14 +120,14 @@ def build_verlet_list(
     offset = float(rep) * replica_stride
     r2 = radius * radius
     c = int(0)
-    ax = _image_range(xi[0], radius, box.lengths[0], box.periodic[0])
+    ax = image_range(xi[0], radius, box.lengths[0], box.periodic[0])
     for a in range(ax[0], ax[1] + 1):
         qx = xi[0] - float(a) * box.lengths[0]
         qy0 = xi[1] - float(a) * box.shift
-        ay = _image_range(qy0, radius, box.lengths[1], box.periodic[1])
+        ay = image_range(qy0, radius, box.lengths[1], box.periodic[1])
         for b in range(ay[0], ay[1] + 1):
             qy = qy0 - float(b) * box.lengths[1]
-            az = _image_range(xi[2], radius, box.lengths[2], box.periodic[2])
+            az = image_range(xi[2], radius, box.lengths[2], box.periodic[2])
             for cz in range(az[0], az[1] + 1):
                 q = wp.vec3(qx, qy, xi[2] - float(cz) * box.lengths[2])
                 same_image = a == 0 and b == 0 and cz == 0
