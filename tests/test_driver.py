@@ -13,13 +13,7 @@ import pytest
 from warpdld.cli import main
 from warpdld.io.checkpoint import load_checkpoint
 
-SCENE = """
-[geometry]
-kind = "plates"
-box_um = [6.0, 6.0, 5.0]
-[flow]
-target_umax_um_s = 1000.0
-zero_lateral_flux = false
+RUN_AND_OUTPUT = """
 [run]
 steps = 40
 checkpoint_interval = 20
@@ -29,6 +23,14 @@ interval = 20
 fields = ["stats", "flow_field"]
 flow_average_start_step = 0
 """
+SCENE = """
+[geometry]
+kind = "plates"
+box_um = [6.0, 6.0, 5.0]
+[flow]
+target_umax_um_s = 1000.0
+zero_lateral_flux = false
+""" + RUN_AND_OUTPUT
 
 
 @pytest.fixture
@@ -75,15 +77,7 @@ number_density_per_um3 = 3.0
 cutoff_um = 1.5
 [flow]
 target_umax_um_s = 1000.0
-[run]
-steps = 40
-checkpoint_interval = 20
-seed = 3
-[output]
-interval = 20
-fields = ["stats", "flow_field"]
-flow_average_start_step = 0
-"""
+""" + RUN_AND_OUTPUT
 
 
 @pytest.mark.parametrize("text", [SCENE, DLD_SCENE], ids=["plates", "dld"])

@@ -128,11 +128,12 @@ def _restore(sim, samplers, arrays, seed):
 
 
 def _device_arrays(obj) -> dict:
-    """Every device array held by ``obj`` (walls, flow samplers): controllers, window sums and
-    counters alike, so that a resume continues mid-window exactly as the uninterrupted run would."""
-    import warp as wp
+    """Host copies of every device array held by ``obj`` (walls, flow samplers): controllers, window
+    sums and counters alike, so that a resume continues mid-window exactly as the uninterrupted run
+    would."""
+    from .simulation import device_arrays
 
-    return {k: v.numpy().copy() for k, v in vars(obj).items() if isinstance(v, wp.array)}
+    return {k: v.numpy().copy() for k, v in device_arrays(obj).items()}
 
 
 def _stats_row(sim, units, params) -> dict:

@@ -41,6 +41,12 @@ from warpdld.kernels.sdpd_smoothing import KERNEL_KINDS
 from warpdld.model import MODEL_MUTABLE_ARRAYS, MODEL_PARTICLE_ARRAYS, STATE_PARTICLE_ARRAYS, Model, State
 
 
+def device_arrays(obj) -> dict:
+    """{attribute name: wp.array} of every device array ``obj`` holds (walls, flow samplers):
+    controllers, window sums and counters alike."""
+    return {k: v for k, v in vars(obj).items() if isinstance(v, wp.array)}
+
+
 class Simulation:
     """SDPD fluid (plus walls and membranes from other modules) on one device.
 
@@ -183,13 +189,16 @@ class Simulation:
         arrays = [getattr(self.state, k) for k in STATE_PARTICLE_ARRAYS + ("step_counter",)]
         arrays += [self.model.replica_body_force, self.neighbours.rebuild_flag, self._violation]
         for owner in ([self.walls] + self.walls.samplers) if self.walls is not None else []:
-            arrays += [a for a in vars(owner).values() if isinstance(a, wp.array)]
+            arrays += list(device_arrays(owner).values())
         return arrays
 
     def save_block_start(self):
-        """Device copies of ``block_arrays()`` (allocated once)."""
-        if self._block_start is None or len(self._block_start) != len(self.block_arrays()):
-            self._block_start = [(a, wp.empty_like(a)) for a in self.block_arrays()]
+        """Device copies of ``block_arrays()`` (allocated again only when that list changes, e.g. a
+        sampler was added)."""
+        arrays = self.block_arrays()
+        if self._block_start is None or len(self._block_start) != len(arrays) or any(
+                a is not saved for a, (saved, _) in zip(arrays, self._block_start)):
+            self._block_start = [(a, wp.empty_like(a)) for a in arrays]
         for a, copy in self._block_start:
             wp.copy(copy, a)
 
