@@ -4,12 +4,14 @@ Per step: ``integrate_first_half`` (v += ½dt a, ω += ½dt N/I, x += dt v, wrap
 forces at the new positions with the half-step velocities, then ``integrate_second_half``
 (v += ½dt a, ω += ½dt N/I). a = (f + f_body)/m with the constant body force of the particle's
 replica [k_BT/µm per particle]; a replica with ``replica_body_force_flip`` = 1 has the force reversed
-for y ≥ Ly/2 (the reverse-Poiseuille drive). WALL particles never move (v, ω stay 0).
+for y ≥ Ly/2 (the reverse-Poiseuille drive). WALL particles never move (v, ω stay 0). MEMBRANE
+vertices are not wrapped: each cell stays contiguous for its mesh forces and the bounce-back
+(``membrane_bounce.recentre_cells`` moves a whole cell back by a lattice vector instead).
 """
 import warp as wp
 
 from .neighbours import Box, wrap_position
-from .particle_types import WALL
+from .particle_types import MEMBRANE, WALL
 
 
 @wp.func
@@ -46,7 +48,10 @@ def integrate_first_half(
     vi = v[i] + (0.5 * dt / particle_mass[i]) * (f[i] + fb)
     omega[i] = omega[i] + (0.5 * dt / particle_inertia[i]) * torque[i]
     v[i] = vi
-    x[i] = wrap_position(xi + dt * vi, box)
+    if particle_type[i] == MEMBRANE:
+        x[i] = xi + dt * vi
+    else:
+        x[i] = wrap_position(xi + dt * vi, box)
 
 
 @wp.kernel

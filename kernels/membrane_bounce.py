@@ -424,6 +424,45 @@ def apply_vertex_impulses(
 
 
 @wp.kernel
+def find_cell_images(
+    x: wp.array(dtype=wp.vec3),
+    vertex_offset: int,
+    cell_vertex_offsets: wp.array(dtype=wp.int32),
+    box: Box,
+    # outputs
+    cell_shift: wp.array(dtype=wp.vec3i),
+    cell_lattice_offset: wp.array(dtype=wp.vec3i),
+):
+    """Per cell: the lattice image k that brings its vertex mean into the box (``cell_shift``; zero
+    while it is inside), added to the running ``cell_lattice_offset`` (unwrapped = x + T(offset))."""
+    c = wp.tid()
+    first = cell_vertex_offsets[c]
+    last = cell_vertex_offsets[c + 1]
+    centre = wp.vec3(0.0)
+    for m in range(first, last):
+        centre = centre + x[vertex_offset + m]
+    k = image_index(centre / float(last - first), box)
+    cell_shift[c] = k
+    cell_lattice_offset[c] = cell_lattice_offset[c] + k
+
+
+@wp.kernel
+def shift_cells(
+    vertex_offset: int,
+    vertex_cell: wp.array(dtype=wp.int32),
+    cell_shift: wp.array(dtype=wp.vec3i),
+    box: Box,
+    # outputs
+    x: wp.array(dtype=wp.vec3),
+):
+    """X -= T(cell_shift) for every vertex: a cell whose centre left the box moves back as a whole."""
+    m = wp.tid()
+    k = cell_shift[vertex_cell[m]]
+    if k[0] != 0 or k[1] != 0 or k[2] != 0:
+        x[vertex_offset + m] = x[vertex_offset + m] - lattice_vector(k, box)
+
+
+@wp.kernel
 def mark_fluid_outer(particle_type: wp.array(dtype=wp.int32)):
     """Every fluid particle FLUID_OUTER: the labelling then marks those inside a cell."""
     i = wp.tid()
@@ -479,6 +518,8 @@ class MembraneBounce:
 
     Attributes:
         counters: int64 [2]: bounces, fallbacks (accumulated; zero them to restart the count).
+        cell_lattice_offset: vec3i [cell_count], lattice images the cells were moved back by
+            (``recentre``): the unwrapped position of a vertex is x + T(offset).
         vertex_impulse_fixed: int64 [vertex_count, 3], impulse sums of a step (cleared when applied).
         mesh: wp.Mesh of the cells in search coordinates, built by the first ``bounce`` (which therefore
             must run outside CUDA graph capture), refitted by later ones.
@@ -505,6 +546,8 @@ class MembraneBounce:
         self.points = wp.zeros(self.vertex_count, dtype=wp.vec3, device=self.device)
         self.vertex_impulse_fixed = wp.zeros((self.vertex_count, 3), dtype=wp.int64, device=self.device)
         self.counters = wp.zeros(2, dtype=wp.int64, device=self.device)
+        self.cell_shift = wp.zeros(self.cell_count, dtype=wp.vec3i, device=self.device)
+        self.cell_lattice_offset = wp.zeros(self.cell_count, dtype=wp.vec3i, device=self.device)
         self.mesh = None
 
     def _measure(self, x_old: wp.array, x: wp.array, points: wp.array):
@@ -539,6 +582,17 @@ class MembraneBounce:
         wp.launch(apply_vertex_impulses, self.vertex_count,
                   inputs=[self.vertex_offset, particle_mass, self.impulse_quantum],
                   outputs=[self.vertex_impulse_fixed, v], device=self.device)
+
+    def recentre(self, x: wp.array):
+        """Move every cell whose centre left the box back by a lattice vector, as a whole (positions
+        x [µm] in place; ``cell_lattice_offset`` keeps count). Keeps unwrapped coordinates small, where
+        float32 resolves the 0.4 µm bonds; run it where no step's x_old is pending."""
+        wp.launch(find_cell_images, self.cell_count,
+                  inputs=[x, self.vertex_offset, self.cell_vertex_offsets, self.box],
+                  outputs=[self.cell_shift, self.cell_lattice_offset], device=self.device)
+        wp.launch(shift_cells, self.vertex_count,
+                  inputs=[self.vertex_offset, self.vertex_cell, self.cell_shift, self.box],
+                  outputs=[x], device=self.device)
 
     def label_fluid(self, particle_type: wp.array, particle_replica: wp.array, x: wp.array):
         """Set every fluid particle's type to FLUID_INNER if it lies inside a cell of its replica at the

@@ -50,12 +50,14 @@ def eval_viscous_bond_forces(
     gamma_c: Any,
     noise_scale: Any,
     seed: int,
-    step: int,
+    step_counter: wp.array(dtype=wp.int32),
     # outputs
     particle_f: wp.array(dtype=Any),
 ):
-    """Add the dissipative and random bond forces on membrane vertex tid."""
+    """Add the dissipative and random bond forces on membrane vertex tid; the noise of the step
+    ``step_counter[0]`` (read on the device, so captured CUDA graphs draw fresh numbers)."""
     v = wp.tid()
+    step = step_counter[0]
     force = particle_x[vertex_offset + v] * type(gamma_t)(0.0)
     for k in range(vertex_edge_offsets[v], vertex_edge_offsets[v + 1]):
         e = vertex_edges[k]

@@ -28,6 +28,7 @@ def compute_density(
     particle_replica: wp.array(dtype=wp.int32),
     wall_pressure_term: wp.array(dtype=float),
     box: Box,
+    membrane_first: int,
     kind: int,
     h: float,
     d0: float,
@@ -42,13 +43,21 @@ def compute_density(
 ):
     """density[i] = d_i [µm⁻³]; pressure_terms[i] = (p_i/d_i² [k_BT µm³], 1/d_i [µm³]), the two
     per-particle factors the force pass reads for every neighbour (one 8-byte load).
-    wall_pressure_term [k_BT µm³], per replica: the p/d² that WALL particles carry."""
+    wall_pressure_term [k_BT µm³], per replica: the p/d² that WALL particles carry.
+    Membrane vertices (i >= membrane_first) are no fluid volume: they neither count in a fluid
+    particle's density nor have one (d0, pressure term 0; the force pass does not read it)."""
     i = wp.tid()
+    if i >= membrane_first:
+        density[i] = d0
+        pressure_terms[i] = wp.vec2(0.0, 1.0 / d0)
+        return
     xi = x[i]
     d = smoothing_w(kind, 0.0, h)
     h2 = h * h
     for k in range(count[i]):
         j = index[k, i]
+        if j >= membrane_first:
+            continue
         r2 = wp.length_sq(box_displacement(xi - x[j], box))
         if r2 < h2:
             d += smoothing_w(kind, wp.sqrt(r2), h)

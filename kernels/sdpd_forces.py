@@ -17,11 +17,17 @@ r_ij × F_ij + N_ij + N_ji = 0 pair by pair, so one pass conserves linear and an
 
 Thread i writes only f[i] and torque[i] (pairs are stored from both sides; no atomics).
 Walls (v = 0, ω = 0, d = d0) enter as ordinary neighbours; they get no list, so their f is 0.
+Membrane vertices are the particles from ``membrane_first`` on (a contiguous tail the cell reordering
+leaves in place, so one index compare, no type load, tells them apart): fluid–membrane pairs get the
+dissipative coupling of ``membrane_coupling`` instead of SDPD, membrane–membrane and membrane–wall
+pairs nothing here (the membrane's own forces are the ``membrane_*`` terms).
 """
 import warp as wp
 
+from .membrane_coupling import CouplingCoefficients, coupling_force
 from .neighbours import Box, box_displacement
 from .pair_random import pair_normals, step_key
+from .particle_types import is_fluid
 from .sdpd_smoothing import smoothing_f
 
 
@@ -45,9 +51,12 @@ def eval_sdpd_forces(
     v: wp.array(dtype=wp.vec3),
     omega: wp.array(dtype=wp.vec3),
     particle_id: wp.array(dtype=wp.int32),
+    particle_type: wp.array(dtype=wp.int32),
     pressure_terms: wp.array(dtype=wp.vec2),
     box: Box,
     coeff: SDPDCoefficients,
+    membrane_first: int,
+    coupling: CouplingCoefficients,
     step_counter: wp.array(dtype=wp.int32),
     index: wp.array2d(dtype=wp.int32),
     count: wp.array(dtype=wp.int32),
@@ -55,20 +64,42 @@ def eval_sdpd_forces(
     f: wp.array(dtype=wp.vec3),
     torque: wp.array(dtype=wp.vec3),
 ):
-    """f[i] [k_BT/µm] and torque[i] [k_BT] from all pairs within the cutoff (overwritten)."""
+    """f[i] [k_BT/µm] and torque[i] [k_BT] from all pairs within the cutoff (overwritten).
+    Particles i >= membrane_first are membrane vertices (membrane_first = particle count: none)."""
     i = wp.tid()
     xi = x[i]
     vi = v[i]
-    wi = omega[i]
     id_i = particle_id[i]
-    pti = pressure_terms[i]
     key = step_key(coeff.seed, step_counter[0])
+    if i >= membrane_first:  # a membrane vertex: only the coupling to its fluid neighbours
+        fm = wp.vec3()
+        for k in range(count[i]):
+            j = index[k, i]
+            if j >= membrane_first or not is_fluid(particle_type[j]):
+                continue
+            id_j = particle_id[j]
+            xi_ij = pair_normals(key, id_i, id_j)
+            if id_i > id_j:
+                xi_ij = -xi_ij
+            fm += coupling_force(box_displacement(xi - x[j], box), vi - v[j], xi_ij, coupling)
+        f[i] = fm
+        torque[i] = wp.vec3()
+        return
+    wi = omega[i]
+    pti = pressure_terms[i]
     h2 = coeff.h * coeff.h
     fi = wp.vec3()
     ti = wp.vec3()
     for k in range(count[i]):
         j = index[k, i]
         rij = box_displacement(xi - x[j], box)
+        if j >= membrane_first:
+            id_j = particle_id[j]
+            xi_ij = pair_normals(key, id_i, id_j)
+            if id_i > id_j:
+                xi_ij = -xi_ij
+            fi += coupling_force(rij, vi - v[j], xi_ij, coupling)
+            continue
         r2 = wp.length_sq(rij)
         if r2 >= h2:
             continue

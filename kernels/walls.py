@@ -17,7 +17,7 @@ reproducible from its seed on any device.
 import warp as wp
 
 from .neighbours import Box, wrap_position
-from .particle_types import WALL, is_fluid
+from .particle_types import MEMBRANE, WALL, is_fluid
 
 SURFACE_BOTTOM = wp.constant(0)
 SURFACE_TOP = wp.constant(1)
@@ -171,7 +171,10 @@ def reflect_at_surfaces(
     if d < 0.0:
         xi = xi + (1.0e-4 - d) * n
         wp.atomic_add(counters, 1, wp.int64(1))
-    x[i] = wrap_position(xi, box)
+    if particle_type[i] == MEMBRANE:  # cells stay contiguous (unwrapped)
+        x[i] = xi
+    else:
+        x[i] = wrap_position(xi, box)
     v[i] = vi
 
 

@@ -80,7 +80,17 @@ target_umax_um_s = 1000.0
 """ + RUN_AND_OUTPUT
 
 
-@pytest.mark.parametrize("text", [SCENE, DLD_SCENE], ids=["plates", "dld"])
+# a cell in a periodic box of fluid: membrane, bounce counters and lattice offsets must resume too
+CELL_SCENE = """
+[geometry]
+kind = "box"
+box_um = [12.0, 12.0, 12.0]
+[cells]
+count = 1
+""" + RUN_AND_OUTPUT.replace('fields = ["stats", "flow_field"]', 'fields = ["stats", "cell"]')
+
+
+@pytest.mark.parametrize("text", [SCENE, DLD_SCENE, CELL_SCENE], ids=["plates", "dld", "cell"])
 def test_resume_equals_uninterrupted_run(text, tmp_path):
     scene = str(tmp_path / "scene.toml")
     open(scene, "w").write(text)
@@ -94,8 +104,11 @@ def test_resume_equals_uninterrupted_run(text, tmp_path):
         assert np.array_equal(a[k], b[k]), k
     if text is DLD_SCENE:
         assert a["model/replica_body_force"][0, 1] != 0.0
+    if text is CELL_SCENE:
+        assert a["cells/bounce_counters"][0] > 0
     with h5py.File(tmp_path / "full" / "out.h5") as fa, h5py.File(tmp_path / "part" / "out.h5") as fb:
-        for name in ("stats/step", "stats/temperature_kT", "fields/flow_field/velocity_um_s"):
+        field = "fields/cell/vertices_um" if text is CELL_SCENE else "fields/flow_field/velocity_um_s"
+        for name in ("stats/step", "stats/temperature_kT", field):
             assert np.array_equal(fa[name][()], fb[name][()]), name
         assert list(fb.attrs["resumed_at_steps"]) == [20]
 

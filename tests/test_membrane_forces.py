@@ -202,7 +202,8 @@ def viscous_forces(x, v, edges, offsets, vertex_edges, gamma_t, gamma_c, noise, 
     wp.launch(eval_viscous_bond_forces, len(x), device=dev,
               inputs=[xa, wp.array(v, dtype=wp.vec3d, device=dev), 0, wp.array(edges, dtype=wp.int32, device=dev),
                       wp.array(offsets, dtype=wp.int32, device=dev), wp.array(vertex_edges, dtype=wp.int32, device=dev),
-                      wp.float64(gamma_t), wp.float64(gamma_c), wp.float64(noise), seed, step], outputs=[f])
+                      wp.float64(gamma_t), wp.float64(gamma_c), wp.float64(noise), seed,
+                      wp.array([step], dtype=wp.int32, device=dev)], outputs=[f])
     return f.numpy()
 
 

@@ -189,7 +189,8 @@ def build(scene, device, *, seed: int | None = None, settings: WallSettings | No
     """The scene's particles, walls and drive on ``device``.
 
     Args:
-        scene: a resolved :class:`warpdld.scene.Scene` (flow only: cells are placed by the cell module).
+        scene: a resolved :class:`warpdld.scene.Scene`; its cells (``[cells] count``) are appended by
+            :func:`warpdld.cells.add_cells` (membrane vertices at the particle tail, inner fluid labelled).
         device: Warp device.
         seed: seed of the block and the velocities (default ``scene.run.seed``).
         settings: wall method parameters (default :class:`WallSettings`; one patch per plate for
@@ -201,11 +202,9 @@ def build(scene, device, *, seed: int | None = None, settings: WallSettings | No
         (model, state, walls, meta): Model and State of ``warpdld.model``; a :class:`warpdld.walls.Walls`
         to assign to ``Simulation.walls`` (None for ``box``); meta: dict with ``params``, ``units``,
         ``report`` (from :func:`warpdld.fluid.choose_parameters`), ``geometry``, ``meshes`` (trimesh),
-        ``body_force`` [k_BT/µm], ``body_force_pN``, ``mean_velocity_estimate`` [µm/τ], counts.
+        ``body_force`` [k_BT/µm], ``body_force_pN``, ``mean_velocity_estimate`` [µm/τ], counts, and
+        ``cells``: the :class:`warpdld.cells.CellsInFluid` to pass to ``Simulation(cells=...)`` (or None).
     """
-    if scene.cells.count:
-        raise InputError("cells.count", scene.cells.count, "0 for the walls builder (cells are added by the "
-                         "cell module)")
     seed = scene.run.seed if seed is None else int(seed)
     params, units, report = fluid_parameters(scene)
     geometry = SolidGeometry.from_scene(scene.geometry, wall_thickness_um=params.cutoff)
@@ -250,5 +249,9 @@ def build(scene, device, *, seed: int | None = None, settings: WallSettings | No
             "meshes": geometry.meshes(), "body_force": force, "body_force_pN": force * units.force_N * 1e12,
             "mean_velocity_estimate": u_mean, "mach_estimate": u_target / params.sound_speed,
             "fluid_count": int(fluid.sum()),
-            "wall_count": int((~fluid).sum()), "block_lengths_um": lengths}
+            "wall_count": int((~fluid).sum()), "block_lengths_um": lengths, "cells": None}
+    if scene.cells.count:
+        from .cells import add_cells
+
+        model, state, meta["cells"] = add_cells(scene, model, state, meta, device)
     return model, state, walls, meta

@@ -6,8 +6,11 @@ remove a directory it created; once the loop runs nothing is deleted and data is
 report. Files in ``out_dir``:
 
 - ``<output.h5_name>`` (``warpdld.io.h5`` layout): ``/stats`` one row per report; ``/fields/flow_field``
-  the flow field averaged over each report window; ``/static/walls`` the solid meshes;
-  ``/analysis`` attributes with the final flow summary (u_max, U_ave, Re, Ma, β, 2β, ...).
+  the flow field averaged over each report window; ``/fields/cell`` the cell's unwrapped vertices per
+  report (``vertices_um``) and ``/static/cell`` its triangles; ``/fields/particles`` the moving
+  particles' positions in id order; ``/static/walls`` the solid meshes; ``/analysis`` attributes with
+  the final flow summary (u_max, U_ave, Re, Ma, β, 2β, ...) and, with a cell, the cell's (I_d and
+  mode, a/a0, W_eff, θ, θ_D, d_far, d_close: ``warpdld.analysis.dld_cell``; prefixed ``cell_``).
 - ``checkpoint.ckpt`` (``warpdld.io.checkpoint``): written atomically every ``run.checkpoint_interval``
   steps, at the end and on SIGINT/SIGTERM; ``--resume`` continues from it bit-exactly (the simulation,
   wall controllers and flow sums are all in it, and the pair noise is keyed on the step).
@@ -30,6 +33,7 @@ from . import __version__
 from .errors import InputError
 from .io.checkpoint import load_checkpoint, save_checkpoint
 from .io.h5 import H5Writer
+from .kernels.particle_types import WALL
 from .scene import scene_to_dict
 
 CHECKPOINT_NAME = "checkpoint.ckpt"
@@ -73,6 +77,8 @@ def derived_numbers(scene, meta) -> dict:
         "body_force_pN": meta["body_force_pN"], "fluid_particles": meta["fluid_count"],
         "wall_particles": meta["wall_count"], "sound_speed_sim": params.sound_speed,
         "eta_sim": params.eta, "time_unit_s": units.time_s,
+        **({"inner_fluid_particles": meta["inner_fluid_count"], "membrane_vertices": meta["cells"].membrane.vertex_count,
+            "coupling_gamma_sim": meta["cells"].gamma} if meta.get("cells") is not None else {}),
     }
 
 
@@ -110,6 +116,7 @@ def _checkpoint_arrays(sim, samplers) -> dict:
     d = sim.state_dict()
     arrays = {f"state/{k}": v for k, v in d["state"].items()}
     arrays.update({f"model/{k}": v for k, v in d["model"].items()})
+    arrays.update({f"cells/{k}": v for k, v in d.get("cells", {}).items()})
     arrays["neighbour_x_ref"] = d["neighbour_x_ref"]
     for name, obj in {"walls": sim.walls, **samplers}.items():
         if obj is not None:
@@ -120,7 +127,7 @@ def _checkpoint_arrays(sim, samplers) -> dict:
 def _restore(sim, samplers, arrays, seed):
     group = lambda p: {k[len(p) + 1:]: v for k, v in arrays.items() if k.startswith(p + "/")}  # noqa: E731
     sim.load_state_dict({"state": group("state"), "model": group("model"), "seed": seed,
-                         "neighbour_x_ref": arrays["neighbour_x_ref"]})
+                         "cells": group("cells"), "neighbour_x_ref": arrays["neighbour_x_ref"]})
     for name, obj in {"walls": sim.walls, **samplers}.items():
         if obj is not None:
             for k, v in group(name).items():
@@ -138,8 +145,6 @@ def _device_arrays(obj) -> dict:
 
 def _stats_row(sim, units, params) -> dict:
     """Scalars of one report (host copies of the moving particles)."""
-    from .kernels.particle_types import WALL
-
     types = sim.model.particle_type.numpy()
     moving = types != WALL
     v = sim.state.particle_v.numpy()[moving].astype(np.float64)
@@ -149,11 +154,18 @@ def _stats_row(sim, units, params) -> dict:
            "mean_vx_um_s": mean_v[0] * units.velocity_m_s * 1e6,
            "mean_vy_um_s": mean_v[1] * units.velocity_m_s * 1e6,
            "mean_vz_um_s": mean_v[2] * units.velocity_m_s * 1e6,
-           "density_max_over_n": float(sim.state.particle_density.numpy()[moving].max() / params.number_density)}
+           "density_max_over_n": float(sim.state.particle_density.numpy()[moving].max() / params.number_density),
+           "uncaptured_blocks": sim.uncaptured_blocks, "replayed_blocks": sim.replayed_blocks}
     if sim.walls is not None:
         w = sim.walls.report(sim)
         row.update(reflections=w["reflections"], reflection_fallbacks=w["reflection_fallbacks"],
                    inside_solids=w["inside_now"], lateral_force_pN=w["lateral_force"][0] * units.force_N * 1e12)
+    if sim.cells is not None:
+        c = sim.cells.report(sim)
+        centre = sim.cells.unwrapped_vertices(sim)[0].mean(axis=0)
+        row.update(cell_x_um=centre[0], cell_y_um=centre[1], cell_z_um=centre[2], bounces=c["bounces"],
+                   bounce_fallbacks=c["bounce_fallbacks"], cell_area_deviation=c["area_deviation"],
+                   cell_volume_deviation=c["volume_deviation"])
     if not all(np.isfinite(x) for x in row.values()):
         raise FloatingPointError(f"non-finite observable at step {sim.step_count}: {row}")
     return row
@@ -165,17 +177,22 @@ def run_scene(scene, out_dir: str, device: str, resume: bool) -> int:
     from .simulation import Simulation
     from .walls import FlowSampler
 
-    if scene.cells.count:
-        raise InputError("cells.count", scene.cells.count,
-                         "0: cells in the fluid (bounce-back, inner fluid) are not implemented yet")
+    if scene.output.usd and not {"cell", "particles"} & set(scene.output.fields):
+        raise InputError("output.usd", True, "false, or output.fields with `cell` or `particles` (what the "
+                         "USD trajectory is made of)")
+    if scene.output.usd and "particles" not in scene.output.fields and not scene.cells.count:
+        raise InputError("output.usd", True, "false, or output.fields with `particles` (a flow-only scene "
+                         "has no cell to export)")
     model, state, walls, meta = build(scene, device)
+    cells = meta["cells"]
     meta["design_body_force"] = estimate_body_force(
         meta["geometry"], meta["params"], scene.flow.target_umax_um_s * 1e-6 / meta["units"].velocity_m_s)[0]
     params, units = meta["params"], meta["units"]
     derived = derived_numbers(scene, meta)
     print(f"warpdld {__version__} on {device}: {scene.source}", flush=True)
     for k in ("Re", "Ma", "Ca", "Ca_kappa", "Gamma", "dt_s", "steps_per_post_passage", "body_force_pN",
-              "fluid_particles", "wall_particles"):
+              "fluid_particles", "wall_particles") + (("inner_fluid_particles", "coupling_gamma_sim")
+                                                     if cells is not None else ()):
         print(f"  {k:24s} {derived[k]:.6g}", flush=True)
     if not scene.run.force:
         if derived["Re"] >= RE_LIMIT:
@@ -189,7 +206,7 @@ def run_scene(scene, out_dir: str, device: str, resume: bool) -> int:
     if resume and not os.path.exists(ckpt_path):
         raise InputError("--resume", out_dir, f"a directory holding {CHECKPOINT_NAME}")
 
-    sim = Simulation(model, state, params, device=device, seed=scene.run.seed)
+    sim = Simulation(model, state, params, device=device, seed=scene.run.seed, cells=cells)
     sim.walls = walls
     sampler = gap_sampler = None
     if walls is not None and "flow_field" in scene.output.fields:
@@ -213,6 +230,8 @@ def run_scene(scene, out_dir: str, device: str, resume: bool) -> int:
         for one in samplers.values():  # the averaging window began where the first run put it
             if one is not None:
                 one.start_step = int(ck["flow_average_start_step"])
+        sim.replayed_blocks = int(ck.get("replayed_blocks", 0))  # counted over the whole run
+        sim.uncaptured_blocks = int(ck.get("uncaptured_blocks", 0))
         writer = H5Writer.resume(h5_path, ck["step"])
         print(f"  resumed at step {ck['step']}", flush=True)
     else:
@@ -220,6 +239,9 @@ def run_scene(scene, out_dir: str, device: str, resume: bool) -> int:
         for name, mesh in meta["meshes"].items():
             writer.write_static(f"walls/{name}", vertices_um=np.asarray(mesh.vertices, np.float32),
                                 triangles=np.asarray(mesh.faces, np.int32))
+        if cells is not None:
+            writer.write_static("cell", triangles=cells.triangles,
+                                initial_vertices_um=cells.unwrapped_vertices(sim)[0].astype(np.float32))
     last_raw = sampler.raw() if sampler is not None else None
 
     interval, ck_every = scene.output.interval, scene.run.checkpoint_interval
@@ -229,7 +251,8 @@ def run_scene(scene, out_dir: str, device: str, resume: bool) -> int:
         save_checkpoint(ckpt_path, _checkpoint_arrays(sim, samplers),
                         {"step": sim.step_count, "seed": scene.run.seed, "config": scene_to_dict(scene),
                          "warpdld_version": __version__, "device": device,
-                         "flow_average_start_step": sampler.start_step if sampler is not None else 0})
+                         "flow_average_start_step": sampler.start_step if sampler is not None else 0,
+                         "replayed_blocks": sim.replayed_blocks, "uncaptured_blocks": sim.uncaptured_blocks})
 
     with writer, _Stop() as stop:
         while sim.step_count < total and stop.signal is None:
@@ -241,6 +264,14 @@ def run_scene(scene, out_dir: str, device: str, resume: bool) -> int:
                 row = _stats_row(sim, units, params) if "stats" in scene.output.fields else None
                 if row is not None:
                     writer.append("stats", s, **{k: np.float64(v) for k, v in row.items()})
+                if cells is not None and "cell" in scene.output.fields:
+                    writer.append("fields/cell", s, units={"vertices_um": "µm"},
+                                  vertices_um=cells.unwrapped_vertices(sim)[0].astype(np.float32))
+                if "particles" in scene.output.fields:
+                    x, = sim.particle_arrays_in_id_order("particle_x")
+                    moving = np.sort(sim.model.particle_id.numpy()[sim.model.particle_type.numpy() != WALL])
+                    writer.append("fields/particles", s, units={"position_um": "µm"},
+                                  position_um=x[moving].astype(np.float32))
                 if sampler is not None:
                     raw = sampler.raw()
                     window = (raw[0] - last_raw[0], raw[1] - last_raw[1])
@@ -266,12 +297,34 @@ def run_scene(scene, out_dir: str, device: str, resume: bool) -> int:
             summary = _flow_analysis(scene, sampler, gap_sampler, meta)
             writer.write_attrs("analysis", **summary)
             print("flow: " + json.dumps(summary), flush=True)
+        if cells is not None and "cell" in scene.output.fields:
+            summary = _cell_analysis(scene, meta, writer.read("fields/cell")["vertices_um"], cells.triangles)
+            writer.write_attrs("analysis", **{f"cell_{k}": v for k, v in summary.items() if v is not None})
+            print("cell: " + json.dumps(summary), flush=True)
     if scene.output.usd:
         from .io.usd import export_usd
 
-        export_usd(h5_path, os.path.join(out_dir, "trajectory.usda"), "particles",
+        export_usd(h5_path, os.path.join(out_dir, "trajectory.usda"),
+                   "cell" if cells is not None and "cell" in scene.output.fields else "particles",
                    scene.output.usd_interval or scene.output.interval)
     return 0
+
+
+def _cell_analysis(scene, meta, vertices, triangles) -> dict:
+    """The cell's summary over its stored frames (``warpdld.analysis.dld_cell.summarise``): I_d and
+    the mode for dld, shape and orientation statistics, and d_far, d_close at the post top."""
+    from .analysis.dld_cell import cell_dynamics, displacement_index, post_distances, summarise
+
+    g = scene.geometry
+    dynamics = cell_dynamics(np.asarray(vertices, np.float64), triangles)
+    if g.kind != "dld" or len(vertices) < 2:
+        return summarise(None, dynamics, None)
+    c = dynamics.centroid
+    moved = c[-1, 0] > c[0, 0] and g.row_shift_um > 0.0  # I_d needs a downstream path and a shift
+    displacement = displacement_index(c[:, 0], c[:, 1], g.spacing_um, g.row_shift_um) if moved else None
+    posts = post_distances(np.asarray(vertices, np.float64), meta["geometry"].post_centre_um,
+                           0.5 * g.post_diameter_um, g.spacing_um, g.row_shift_um, centroids_um=c)
+    return summarise(displacement, dynamics, posts)
 
 
 def _resume_key(config: dict) -> dict:

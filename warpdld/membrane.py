@@ -323,11 +323,14 @@ class MembraneModel:
                   outputs=[particle_f])
 
     def eval_viscous_forces(self, particle_x: wp.array, particle_v: wp.array, particle_f: wp.array,
-                            dt: float, seed: int, step: int, thermal: bool = True):
-        """Dissipative bond forces, plus the random ones (k_BT, dt) when ``thermal``."""
+                            dt: float, seed: int, step, thermal: bool = True):
+        """Dissipative bond forces, plus the random ones (k_BT, dt) when ``thermal``; ``step``: the
+        step number (int) or a device int32 [1] counter (``State.step_counter``, for graph capture)."""
         from .kernels.membrane_viscosity import eval_viscous_bond_forces
         p = self.params
         noise = math.sqrt(2.0 * p.kT / dt) if thermal else 0.0
+        if not isinstance(step, wp.array):
+            step = wp.array([int(step)], dtype=wp.int32, device=self.device)
         wp.launch(eval_viscous_bond_forces, self.vertex_count, device=self.device,
                   inputs=[particle_x, particle_v, self.vertex_offset, self.edge_vertices, self.vertex_edge_offsets,
                           self.vertex_edges, self._s(p.gamma_t), self._s(p.gamma_c), self._s(noise), seed, step],

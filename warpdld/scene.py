@@ -116,9 +116,10 @@ class Cells:
                            "rescales κ with µ, which keeps it fixed)", gt=0)
     spontaneous_curvature: float = _f(3.0, "", "spontaneous curvature c0 normalised by D_r/2", ge=0)
     x0: float = _f(1.0 / 2.2, "", "WLC ratio l0/lmax of rest to maximum bond length", gt=0, lt=1)
-    ka: float = _f(4900.0, "k_BT/µm²", "global area constraint coefficient", ge=0)
-    kd: float = _f(100.0, "k_BT/µm²", "local area constraint coefficient", ge=0)
-    kv: float = _f(5000.0, "k_BT/µm³", "global volume constraint coefficient", ge=0)
+    # defaults: the membrane module's validated set (250 µN/m, 5 µN/m, 250 J/m³) at 300 K
+    ka: float = _f(60360.0, "k_BT/µm²", "global area constraint coefficient", gt=0)
+    kd: float = _f(1207.0, "k_BT/µm²", "local area constraint coefficient", ge=0)
+    kv: float = _f(60360.0, "k_BT/µm³", "global volume constraint coefficient", gt=0)
     viscosity_ratio: float = _f(1.0, "", "C = η_in/η_out of cytosol to solvent", gt=0)
     membrane_viscosity_Pas_m: float = _f(0.0, "Pa·s·m", "membrane viscosity; 0 = none", ge=0)
 
@@ -409,6 +410,9 @@ def _resolve_cells(scene: Scene):
         c = dataclasses.replace(c, center_um=center)
     if c.count == 0:
         return c
+    if c.viscosity_ratio != 1.0:
+        raise InputError("cells.viscosity_ratio", c.viscosity_ratio, "1.0 (the paper's C = 1; a viscosity "
+                         "contrast is not implemented yet)")
     r, (x, y, z) = scene.cell_radius_um, c.center_um
     where = f"a centre with the cell's bounding sphere (radius {r:.2f} µm)"
     if not all(0 <= p < length for p, length in zip(c.center_um, g.box_um)):

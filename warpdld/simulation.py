@@ -3,15 +3,17 @@
 Step order (``Simulation.step``; bracketed phases belong to other modules and run only when
 present):
 
-1. integrate, first half: v += ½dt a, ω += ½dt N/I, x += dt v (wrap into the box)
-2. [reflect at walls]; [bounce off membranes: not written yet]
+1. [keep x_old for the bounce]; integrate, first half: v += ½dt a, ω += ½dt N/I, x += dt v (wrap
+   fluid into the box; membrane vertices stay unwrapped)
+2. [reflect fluid and membrane vertices at walls]; [bounce fluid off the moving membrane triangles]
 3. rebuild the Verlet list if some particle moved more than skin/2 since the last build
-   (reordering all particle arrays into hash-grid cell order first)
-4. density d_i and the EOS terms p_i/d_i², 1/d_i
-5. SDPD pair forces and torques (fluid–fluid and fluid–wall pairs, one gather pass)
-6. [wall forces]; [membrane forces: not written yet]
+   (reordering the fluid and wall particles into hash-grid cell order first)
+4. density d_i and the EOS terms p_i/d_i², 1/d_i (fluid and walls)
+5. SDPD pair forces and torques (fluid–fluid and fluid–wall pairs) and the fluid–membrane coupling,
+   one gather pass
+6. [wall forces]; [membrane forces: WLC-POW, bending, area/volume, membrane viscosity]
 7. integrate, second half: v += ½dt a, ω += ½dt N/I
-8. [adapt drive]; step counter += 1
+8. [adapt drive]; [move cells whose centre left the box back by a lattice vector]; step counter += 1
 
 Phases 1–2 and 7 are the velocity-Verlet (DPD-VV, λ = ½) integration of the issue's "integrate →
 reflect" phases, split around the force evaluation so forces see the new positions.
@@ -34,7 +36,8 @@ import warp as wp
 
 from warpdld.kernels import integrate as kint
 from warpdld.kernels import reorder
-from warpdld.kernels.neighbours import VerletList, cell_order, max_speed, flag_large_displacement
+from warpdld.kernels.membrane_coupling import make_coefficients
+from warpdld.kernels.neighbours import VerletList, cell_order, max_speed, flag_large_displacement, wrap_positions
 from warpdld.kernels.sdpd_density import compute_density
 from warpdld.kernels.sdpd_forces import eval_sdpd_forces
 from warpdld.kernels.sdpd_smoothing import KERNEL_KINDS
@@ -58,6 +61,7 @@ class Simulation:
         seed: seed of the pair noise; with the step counter it fixes every random number.
         cell_reorder: permute particle arrays into cell order at each list rebuild (faster on GPUs).
         graph_steps: steps per captured CUDA graph in ``run`` (0: no capture).
+        cells: ``warpdld.cells.CellsInFluid`` whose membrane vertices are the particle tail (or None).
         graph_conditional: rebuild inside captured blocks by a conditional node (``wp.capture_if``);
             needs an allocation-free rebuild, which the hash grid is not (see the module docstring).
             False (default): blocks are captured without the rebuild, the flag is raised early
@@ -69,10 +73,13 @@ class Simulation:
         neighbours: the ``VerletList`` (cutoff params.cutoff, skin params.skin).
         pressure_terms: vec2 [particle_count], (p/d² [k_BT µm³], 1/d [µm³]) of the last step.
         replayed_blocks: captured blocks undone and replayed uncaptured (displacement > skin/2).
+        uncaptured_blocks: blocks run step by step because the fastest particle could have covered
+            skin/4 within one (the speed guard); many of them mean a run far slower than captured.
     """
 
     def __init__(self, model: Model, state: State, params, device=None, seed: int = 0,
-                 cell_reorder: bool = True, graph_steps: int = 20, graph_conditional: bool = False):
+                 cell_reorder: bool = True, graph_steps: int = 20, graph_conditional: bool = False,
+                 cells=None):
         self.model, self.state, self.params = model, state, params
         self.device = wp.get_device(device if device is not None else model.device)
         self.seed = int(seed)
@@ -86,8 +93,15 @@ class Simulation:
         # tied to the absolute step, so a resumed run makes the same choice as an uninterrupted one
         self.graph_warmup_steps = 400
         self.walls = None
+        self.cells = cells
         self.coefficients = params.coefficients(self.seed)
         n = model.particle_count
+        # membrane vertices: the particle tail from membrane_first on (none: membrane_first = n)
+        self.membrane_first = cells.vertex_offset if cells is not None else n
+        self._coupling = cells.coupling if cells is not None else make_coefficients(0.0, params.cutoff, 1.0,
+                                                                                    params.kT, params.dt)
+        # the list and the reordering need every position in the box; unwrapped cells get a copy
+        self._x_wrapped = wp.zeros(n, dtype=wp.vec3, device=self.device) if cells is not None else None
         self.neighbours = VerletList(n, model.box, params.cutoff, params.skin, self.device)
         self.neighbours.grid.reserve(n)
         self.pressure_terms = wp.zeros(n, dtype=wp.vec2, device=self.device)
@@ -99,6 +113,7 @@ class Simulation:
         self._graph = None
         self._block_start = None  # [(array, device copy at the block's start)]
         self.replayed_blocks = 0
+        self.uncaptured_blocks = 0
         self._rebuild()
         self._compute_forces()
 
@@ -107,6 +122,8 @@ class Simulation:
         """One time step; the order is the module docstring's."""
         m, s, p = self.model, self.state, self.params
         n = m.particle_count
+        if self.cells is not None:
+            self.cells.save_positions(self)
         wp.launch(kint.integrate_first_half, n,
                   inputs=[m.particle_type, m.particle_mass, m.particle_inertia, m.particle_replica,
                           m.replica_body_force, m.replica_body_force_flip, m.box, s.particle_f,
@@ -114,7 +131,8 @@ class Simulation:
                   outputs=[s.particle_x, s.particle_v, s.particle_omega], device=self.device)
         if self.walls is not None:
             self.walls.reflect_at_walls(self)
-        # bounce off membranes goes here (membrane module, not written yet)
+        if self.cells is not None:
+            self.cells.bounce_fluid(self)
         if self._capturing and not self.graph_conditional:
             nb = self.neighbours
             wp.launch(flag_large_displacement, n, inputs=[s.particle_x, nb.x_ref, nb.box, 0.25 * nb.skin],
@@ -127,7 +145,8 @@ class Simulation:
         self._compute_forces()
         if self.walls is not None:
             self.walls.apply_wall_forces(self)
-        # membrane forces go here (membrane module, not written yet)
+        if self.cells is not None:
+            self.cells.add_membrane_forces(self)
         wp.launch(kint.integrate_second_half, n,
                   inputs=[m.particle_type, m.particle_mass, m.particle_inertia, m.particle_replica,
                           m.replica_body_force, m.replica_body_force_flip, m.box, s.particle_x,
@@ -135,6 +154,8 @@ class Simulation:
                   outputs=[s.particle_v, s.particle_omega], device=self.device)
         if self.walls is not None:
             self.walls.update_drive(self)
+        if self.cells is not None:
+            self.cells.recentre(self)
         wp.launch(reorder.advance_counter, 1, inputs=[s.step_counter], device=self.device)
 
     def run(self, n_steps: int):
@@ -159,6 +180,7 @@ class Simulation:
             while n_steps - done >= self.graph_steps:
                 done += self.graph_steps
                 if not self.graph_conditional and not self._block_is_safe():
+                    self.uncaptured_blocks += 1
                     for _ in range(self.graph_steps):
                         self.step()
                     continue
@@ -190,6 +212,8 @@ class Simulation:
         arrays += [self.model.replica_body_force, self.neighbours.rebuild_flag, self._violation]
         for owner in ([self.walls] + self.walls.samplers) if self.walls is not None else []:
             arrays += list(device_arrays(owner).values())
+        if self.cells is not None:
+            arrays += list(self.cells.mutable_arrays().values())
         return arrays
 
     def save_block_start(self):
@@ -219,33 +243,47 @@ class Simulation:
         wall_pressure = self.walls.wall_pressure_term if self.walls is not None else self._no_wall_pressure
         wp.launch(compute_density, n,
                   inputs=[s.particle_x, m.particle_type, m.particle_replica, wall_pressure, m.box,
-                          KERNEL_KINDS[p.kernel], p.cutoff,
+                          self.membrane_first, KERNEL_KINDS[p.kernel], p.cutoff,
                           p.density_ref, p.p0, p.alpha, p.b, nb.index, nb.count],
                   outputs=[s.particle_density, self.pressure_terms], device=self.device)
         wp.launch(eval_sdpd_forces, n,
-                  inputs=[s.particle_x, s.particle_v, s.particle_omega, m.particle_id, self.pressure_terms,
-                          m.box, self.coefficients, s.step_counter, nb.index, nb.count],
+                  inputs=[s.particle_x, s.particle_v, s.particle_omega, m.particle_id, m.particle_type,
+                          self.pressure_terms, m.box, self.coefficients, self.membrane_first, self._coupling,
+                          s.step_counter, nb.index, nb.count],
                   outputs=[s.particle_f, s.particle_torque], device=self.device)
 
     def _rebuild(self):
         if self.cell_reorder:
             self._reorder_by_cell()
+        x = self._list_positions()
         if self._capturing:
-            self.neighbours.build_in_graph(self.state.particle_x, self.model.particle_type)
+            self.neighbours.build_in_graph(x, self.model.particle_type)
         else:
-            self.neighbours.build(self.state.particle_x, self.model.particle_type)
+            self.neighbours.build(x, self.model.particle_type)
+
+    def _list_positions(self) -> wp.array:
+        """Positions wrapped into the box: particle_x itself, or a wrapped copy when cells (unwrapped
+        membrane vertices) are present."""
+        if self._x_wrapped is None:
+            return self.state.particle_x
+        wp.copy(self._x_wrapped, self.state.particle_x)
+        wp.launch(wrap_positions, self.model.particle_count, inputs=[self.model.box, self._x_wrapped],
+                  device=self.device)
+        return self._x_wrapped
 
     def _reorder_by_cell(self):
-        nb, n = self.neighbours, self.model.particle_count
-        nb.grid.build(self.state.particle_x, nb.radius)
-        wp.launch(cell_order, n, inputs=[nb.grid.id], outputs=[self._order], device=self.device)
+        """Permute fluid and wall particles (indices below membrane_first) into hash-grid cell order;
+        the membrane tail keeps its place (the mesh and bounce kernels index it)."""
+        nb, k = self.neighbours, self.membrane_first
+        nb.grid.build(self._list_positions()[:k], nb.radius)
+        wp.launch(cell_order, k, inputs=[nb.grid.id], outputs=[self._order], device=self.device)
         gathers = {wp.vec3: reorder.gather_vec3, wp.float32: reorder.gather_float, wp.int32: reorder.gather_int}
         for owner, names in ((self.model, MODEL_PARTICLE_ARRAYS), (self.state, STATE_PARTICLE_ARRAYS)):
             for name in names:
                 a = getattr(owner, name)
                 tmp = self._scratch[a.dtype]
-                wp.launch(gathers[a.dtype], n, inputs=[a, self._order], outputs=[tmp], device=self.device)
-                wp.copy(a, tmp)
+                wp.launch(gathers[a.dtype], k, inputs=[a, self._order], outputs=[tmp], device=self.device)
+                wp.copy(a, tmp, count=k)
 
     def _block_is_safe(self) -> bool:
         self._max_speed.zero_()
@@ -272,6 +310,8 @@ class Simulation:
         d = {"state": self.state.to_numpy(), "seed": self.seed,
              "model": {k: getattr(self.model, k).numpy().copy() for k in MODEL_MUTABLE_ARRAYS},
              "neighbour_x_ref": self.neighbours.x_ref.numpy().copy()}
+        if self.cells is not None:
+            d["cells"] = {k: v.numpy().copy() for k, v in self.cells.mutable_arrays().items()}
         return d
 
     def load_state_dict(self, d: dict):
@@ -280,6 +320,9 @@ class Simulation:
         self.state.assign(d["state"])
         for k in MODEL_MUTABLE_ARRAYS:
             getattr(self.model, k).assign(d["model"][k])
+        if self.cells is not None:
+            for k, a in self.cells.mutable_arrays().items():
+                a.assign(d["cells"][k])
         x_ref = self.neighbours.x_ref
         x_ref.assign(d["neighbour_x_ref"])
         self.neighbours.build(x_ref, self.model.particle_type)

@@ -128,6 +128,10 @@ class H5Writer:
             else:
                 g.create_dataset(name, data=a)
 
+    def read(self, group: str) -> dict[str, np.ndarray]:
+        """All datasets of ``group`` as written so far (resumed runs included), as numpy arrays."""
+        return {k: v[()] for k, v in self._f[group].items()}
+
     def write_attrs(self, group: str, **values) -> None:
         """Set scalar attributes of ``/<group>`` (e.g. ``analysis``: results computed at the end of a
         run); a later call, after a resume, replaces them."""

@@ -1,0 +1,149 @@
+"""The cell in the fluid: coupling force, friction rule, membrane tail kept out of the reordering,
+recentring by lattice vectors, and a cell in a periodic box of fluid (momentum, no leaks)."""
+import math
+
+import numpy as np
+import pytest
+import warp as wp
+
+from warpdld.builder import build
+from warpdld.kernels.membrane_bounce import MembraneBounce
+from warpdld.kernels.membrane_coupling import (CouplingCoefficients, coupling_force, friction_for_no_slip,
+                                               make_coefficients)
+from warpdld.kernels.neighbours import make_box
+from warpdld.kernels.pair_random import pair_normals, step_key
+from warpdld.kernels.particle_types import FLUID_INNER, MEMBRANE
+from warpdld.scene import load_scene
+from warpdld.simulation import Simulation
+
+BOX_UM = 12.0  # smallest periodic box that holds the cell with room for the list and the bounce
+
+
+@wp.kernel
+def _pair_forces(rij: wp.array(dtype=wp.vec3), vij: wp.array(dtype=wp.vec3), coeff: CouplingCoefficients,
+                 seed: wp.uint32, f_ij: wp.array(dtype=wp.vec3), f_ji: wp.array(dtype=wp.vec3)):
+    k = wp.tid()
+    key = step_key(seed, 7)
+    xi = pair_normals(key, 2 * k, 2 * k + 1)  # ids 2k < 2k+1: sign +1 from i's side, -1 from j's
+    f_ij[k] = coupling_force(rij[k], vij[k], xi, coeff)
+    f_ji[k] = coupling_force(-rij[k], -vij[k], -xi, coeff)
+
+
+def test_coupling_force_is_pair_antisymmetric_central_and_obeys_fluctuation_dissipation():
+    rng = np.random.default_rng(4)
+    n, dt, gamma, cutoff = 20000, 1e-3, 3.0, 1.0
+    direction = rng.normal(size=(n, 3))
+    direction /= np.linalg.norm(direction, axis=1, keepdims=True)
+    r = 0.5
+    rij = direction * r
+    coeff = make_coefficients(gamma, cutoff, 1.0, 1.0, dt)
+    arr = lambda a: wp.array(a.astype(np.float32), dtype=wp.vec3, device="cpu")  # noqa: E731
+    out = [wp.zeros(n, dtype=wp.vec3, device="cpu") for _ in range(2)]
+    wp.launch(_pair_forces, n, inputs=[arr(rij), arr(np.zeros((n, 3))), coeff, wp.uint32(11)], outputs=out,
+              device="cpu")
+    f_ij, f_ji = (o.numpy().astype(np.float64) for o in out)
+    np.testing.assert_allclose(f_ij, -f_ji, atol=1e-5)
+    assert np.abs(np.cross(f_ij, direction)).max() < 1e-4  # central: no torque
+    w = 1.0 - r / cutoff
+    along = np.einsum("ij,ij->i", f_ij, direction)
+    assert np.var(along) * dt == pytest.approx(2.0 * gamma * w, rel=0.04)  # <F^R F^R> dt = 2 kT γ ω
+    # dissipation: a relative velocity along e is damped by γ ω, one across e not at all
+    v = np.zeros((n, 3))
+    v[:, 0] = 1.0
+    coeff0 = make_coefficients(gamma, cutoff, 1.0, 1.0, dt)
+    coeff0.noise = 0.0
+    wp.launch(_pair_forces, n, inputs=[arr(rij), arr(v), coeff0, wp.uint32(11)], outputs=out, device="cpu")
+    expected = -gamma * w * direction[:, :1] * direction
+    np.testing.assert_allclose(out[0].numpy(), expected, atol=1e-5)
+
+
+def test_no_slip_friction_matches_the_half_space_integral():
+    """γ n ∫_{z>0} ω(r) z x²/r² dV = η A_v, evaluated by quadrature (independent of the closed form)."""
+    eta, area, density, cutoff, k = 2.5, 0.133, 9.0, 1.0, 1.0
+    gamma = friction_for_no_slip(eta, area, density, cutoff, k)
+    r = np.linspace(0.0, cutoff, 801)
+    theta = np.linspace(0.0, 0.5 * np.pi, 401)
+    phi = np.linspace(0.0, 2.0 * np.pi, 401)
+    R, T, P = np.meshgrid(r, theta, phi, indexing="ij")
+    integrand = (1.0 - R / cutoff) ** k * (R * np.cos(T)) * (R * np.sin(T) * np.cos(P)) ** 2 / np.maximum(R, 1e-30) ** 2
+    integrand *= R**2 * np.sin(T)
+    integral = np.trapezoid(np.trapezoid(np.trapezoid(integrand, phi, axis=2), theta, axis=1), r)
+    assert gamma * density * integral == pytest.approx(eta * area, rel=1e-3)
+
+
+def test_recentre_moves_a_cell_back_by_one_lattice_vector_with_the_row_shift():
+    box = make_box((20.0, 20.0, 10.0), (True, True, False), shift=2.4)
+    rng = np.random.default_rng(1)
+    cell = rng.uniform(-1.0, 1.0, (12, 3)) + np.array([21.0, 5.0, 5.0])  # centre past x = Lx
+    other = rng.uniform(-1.0, 1.0, (12, 3)) + np.array([5.0, 5.0, 5.0])  # inside: stays
+    tri = np.array([[0, 1, 2]], np.int32)
+    tris = np.concatenate([tri, tri + 12])
+    bounce = MembraneBounce(tris, np.repeat([0, 1], 12), 3, box, device="cpu")
+    x0 = np.concatenate([np.zeros((3, 3)), cell, other]).astype(np.float32)
+    x = wp.array(x0, dtype=wp.vec3, device="cpu")
+    bounce.recentre(x)
+    moved = x.numpy()
+    np.testing.assert_allclose(moved[3:15], cell - np.array([20.0, 2.4, 0.0]), atol=1e-5)
+    np.testing.assert_array_equal(moved[15:], x0[15:])
+    np.testing.assert_array_equal(bounce.cell_lattice_offset.numpy(), [[1, 0, 0], [0, 0, 0]])
+
+
+@pytest.fixture(scope="module")
+def cell_in_box():
+    """A cell at rest in a 12 µm periodic box of fluid at 9 µm⁻³ (CPU)."""
+    scene = load_scene("scenes/periodic_box.toml", [f"geometry.box_um=[{BOX_UM},{BOX_UM},{BOX_UM}]",
+                                                    "cells.count=1"])
+    model, state, _, meta = build(scene, "cpu")
+    return scene, model, state, meta
+
+
+def _momentum(sim):
+    v = sim.state.particle_v.numpy().astype(np.float64)
+    return (sim.model.particle_mass.numpy()[:, None] * v).sum(axis=0)
+
+
+def test_cell_is_built_at_the_particle_tail_with_its_cytosol_labelled(cell_in_box):
+    scene, model, state, meta = cell_in_box
+    cells = meta["cells"]
+    types = model.particle_type.numpy()
+    assert (types[cells.vertex_offset:] == MEMBRANE).all() and len(types) - cells.vertex_offset == 1000
+    # cytosol: number density times the cell volume, within the lattice's granularity
+    assert meta["inner_fluid_count"] == pytest.approx(9.0 * scene.cells.volume_um3, rel=0.03)
+    area, volume = cells.membrane.cell_area_volume(state.particle_x)
+    assert area[0] == pytest.approx(scene.cells.area_um2, rel=1e-4)
+    assert volume[0] == pytest.approx(scene.cells.volume_um3, rel=0.01)
+
+
+def test_cell_in_fluid_keeps_momentum_fluids_apart_and_membrane_tail_in_place(cell_in_box):
+    """60 steps with reordering rebuilds: total momentum is conserved (pair forces antisymmetric,
+    membrane forces translation invariant, bounce impulses exact in fixed point), no fluid particle
+    changes side (the winding-number labelling at the end agrees with the types carried along),
+    the membrane tail keeps its order, area and volume hold."""
+    scene, model0, state0, meta = cell_in_box
+    from warpdld.model import State
+    state = State.from_numpy(state0.to_numpy(), "cpu")
+    model = model0  # reordering permutes it in place: this test is the fixture's last user
+    cells = meta["cells"]
+    sim = Simulation(model, state, meta["params"], device="cpu", seed=3, cells=cells)
+    p0 = _momentum(sim)
+    thermal = math.sqrt(model.particle_count * meta["params"].kT * meta["params"].mass)
+    builds0 = sim.neighbours.builds
+    for k in range(60):
+        if k % 20 == 10:  # thermal motion alone would not cross skin/2 this soon: force two rebuilds
+            sim.neighbours.rebuild_flag.fill_(1)
+        sim.step()
+    assert sim.neighbours.builds == builds0 + 3  # the reordering ran
+    assert np.abs(_momentum(sim) - p0).max() < 1e-5 * thermal
+    off = cells.vertex_offset
+    np.testing.assert_array_equal(model.particle_id.numpy()[off:], np.arange(off, model.particle_count))
+    assert (model.particle_type.numpy()[off:] == MEMBRANE).all()
+    counters = cells.bounce.counters.numpy()
+    assert counters[0] > 0
+    relabelled = wp.clone(model.particle_type)
+    cells.bounce.label_fluid(relabelled, model.particle_replica, state.particle_x)
+    np.testing.assert_array_equal(relabelled.numpy(), model.particle_type.numpy())
+    assert int((model.particle_type.numpy() == FLUID_INNER).sum()) == meta["inner_fluid_count"]
+    report = cells.report(sim)
+    assert report["area_deviation"] < 0.01 and report["volume_deviation"] < 0.01
+    v = state.particle_v.numpy()[off:]
+    assert 0.8 < float((v**2).sum(axis=1).mean()) / 3.0 < 1.25  # vertices at the fluid's temperature

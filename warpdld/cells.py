@@ -1,0 +1,238 @@
+"""The cells in the fluid: membrane vertices as particles, bounce-back, inner fluid, viscous coupling.
+
+A cell's vertices are MEMBRANE particles at the tail of the one particle set (``vertex_offset`` on,
+cells contiguous), so the fluid's Verlet list holds fluid–membrane pairs too. What this module adds to
+a step (``Simulation.step`` calls it; the order is listed there):
+
+- ``save_positions``: x_old for the bounce (all particles, before the drift);
+- ``bounce_fluid``: fluid particles whose drift crossed a moving triangle are bounced back
+  (``kernels/membrane_bounce.py``), their momentum change goes to the triangle's vertices;
+- ``add_membrane_forces``: WLC-POW, bending, area and volume, membrane viscosity (``kernels/membrane_*``)
+  onto the vertices; the fluid–membrane coupling is a pair term of the SDPD force pass
+  (``kernels/membrane_coupling.py``);
+- ``recentre``: a cell whose centre left the box is moved back by a lattice vector, as a whole.
+
+Membrane vertices are never wrapped one by one (the mesh forces and the bounce need each cell
+contiguous); the Verlet list and the cell reordering see a wrapped copy (``Simulation``), and the
+reordering leaves the membrane tail in place. Fluid inside a cell is FLUID_INNER (labelled by winding
+number when the scene is built), outside FLUID_OUTER; bounce-back keeps them apart. Vertex mass is
+the fluid particle mass (Fedosov et al. 2010).
+"""
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import numpy as np
+import warp as wp
+
+from .errors import InputError
+from .kernels.membrane_bounce import MembraneBounce
+from .kernels.membrane_coupling import friction_for_no_slip, make_coefficients
+from .kernels.particle_types import FLUID_INNER, FLUID_OUTER, MEMBRANE
+from .membrane import MembraneModel, MembraneParameters
+from .model import make_model, make_state
+from .rbc_mesh import RBCMesh, load_rbc_mesh, validate_mesh
+
+
+@dataclasses.dataclass(frozen=True)
+class CouplingSettings:
+    """Fluid–membrane coupling (``kernels/membrane_coupling.py``).
+
+    Attributes:
+        exponent: k of the weight ω(r) = (1 − r/r_c)^k [-].
+        cutoff_um: r_c [µm]; 0 = the SDPD cutoff (the list's radius bounds it).
+        friction_scale: γ over the no-slip estimate of the module docstring there [-].
+    """
+
+    exponent: float = 1.0
+    cutoff_um: float = 0.0
+    friction_scale: float = 1.0
+
+
+def orientation_rotation(theta_deg: float, phi_deg: float) -> np.ndarray:
+    """Rotation [3, 3] taking the mesh's symmetry axis z to n = (cos Φ cos θ, cos Φ sin θ, sin Φ):
+    θ the inclination in the x-y plane, Φ the tilt out of it (the paper's angles)."""
+    a = math.radians(90.0 - phi_deg)
+    t = math.radians(theta_deg)
+    ry = np.array([[math.cos(a), 0.0, math.sin(a)], [0.0, 1.0, 0.0], [-math.sin(a), 0.0, math.cos(a)]])
+    rz = np.array([[math.cos(t), -math.sin(t), 0.0], [math.sin(t), math.cos(t), 0.0], [0.0, 0.0, 1.0]])
+    return rz @ ry
+
+
+def load_cell_mesh(spec: str) -> RBCMesh:
+    """``builtin:rbc_1000`` or a file: .npz with the RBCMesh arrays, or any trimesh format (its
+    vertices are then also the stress-free shape)."""
+    if spec.startswith("builtin:"):
+        from .scene import _MESH_DIR  # the directory the scene validated the name against
+        return load_rbc_mesh(str(_MESH_DIR / (spec[8:] + ".npz")))
+    if spec.lower().endswith(".npz"):
+        return load_rbc_mesh(spec)
+    import trimesh
+
+    m = trimesh.load(spec, force="mesh", process=False)
+    v, t = np.asarray(m.vertices, np.float64), np.asarray(m.faces, np.int32)
+    validate_mesh(v, t, key="cells.mesh")
+    return RBCMesh(vertices=v, stress_free=v.copy(), triangles=t)
+
+
+def place_cell(mesh: RBCMesh, area_um2: float, center_um, orientation_deg) -> tuple[np.ndarray, np.ndarray]:
+    """(vertices, stress-free vertices) [n, 3] µm of one cell: scaled to the area A, the rest shape
+    rotated to the orientation and centred (volume centroid) at ``center_um``."""
+    tri = mesh.triangles
+    a, b, c = (mesh.vertices[tri[:, k]] for k in range(3))
+    area = 0.5 * np.linalg.norm(np.cross(b - a, c - a), axis=1).sum()
+    scale = math.sqrt(area_um2 / area)
+    x = mesh.vertices * scale
+    a, b, c = (x[tri[:, k]] for k in range(3))
+    vol6 = np.einsum("ij,ij->i", a, np.cross(b, c))
+    centroid = ((a + b + c) * vol6[:, None]).sum(0) / (4.0 * vol6.sum())
+    x = (x - centroid) @ orientation_rotation(*orientation_deg).T + np.asarray(center_um, float)
+    return x, mesh.stress_free * scale
+
+
+class CellsInFluid:
+    """Membranes of ``cell_count`` cells coupled to the fluid of a Simulation (module docstring).
+
+    Args:
+        mesh: the cell's mesh, placed (``vertices``: positions of all cells, [cell_count n, 3] µm).
+        membrane: ``warpdld.membrane.SimMembraneParameters``.
+        fluid_params: ``warpdld.fluid.SDPDParams`` (η, n, cutoff, dt, kT for the coupling).
+        box: the simulation box; vertex_offset: particle index of vertex 0; device.
+        area0_um2, volume0_um3: target area and volume per cell.
+        coupling: ``CouplingSettings``.
+        membrane_seed: seed of the membrane bond noise (membrane viscosity only).
+
+    Attributes:
+        membrane: ``MembraneModel``; bounce: ``MembraneBounce``; coupling: ``CouplingCoefficients``;
+        x_old: vec3 [particle_count] positions at the start of the step [µm].
+    """
+
+    def __init__(self, mesh: RBCMesh, vertices: np.ndarray, membrane, fluid_params, box, vertex_offset: int,
+                 particle_count: int, device, *, cell_count: int = 1, area0_um2: float, volume0_um3: float,
+                 coupling: CouplingSettings = CouplingSettings(), membrane_seed: int = 0):
+        self.device = wp.get_device(device)
+        self.vertex_offset, self.cell_count = int(vertex_offset), int(cell_count)
+        self.membrane = MembraneModel(mesh, membrane, cell_count, vertex_offset, device=self.device,
+                                      area0=area0_um2, volume0=volume0_um3)
+        self.triangles = np.asarray(mesh.triangles, np.int32)
+        self.bounce = MembraneBounce(self.membrane.tri_vertices, self.membrane.vertex_cell, vertex_offset, box,
+                                     device=self.device)
+        cutoff = coupling.cutoff_um or fluid_params.cutoff
+        if not 0.0 < cutoff <= fluid_params.cutoff:
+            raise InputError("coupling.cutoff_um", coupling.cutoff_um, f"0 or in (0, {fluid_params.cutoff:g}] "
+                             "(the SDPD cutoff bounds the list)")
+        vertex_area = area0_um2 / mesh.vertex_count
+        self.gamma = coupling.friction_scale * friction_for_no_slip(
+            fluid_params.eta, vertex_area, fluid_params.number_density, cutoff, coupling.exponent)
+        self.coupling = make_coefficients(self.gamma, cutoff, coupling.exponent, fluid_params.kT, fluid_params.dt)
+        self.dt, self.membrane_seed = float(fluid_params.dt), int(membrane_seed)
+        self.x_old = wp.zeros(particle_count, dtype=wp.vec3, device=self.device)
+        self.viscous = membrane.gamma_t > 0.0 or membrane.gamma_c > 0.0
+
+    # ---- phases of a step (Simulation.step) -----------------------------------------------------
+    def save_positions(self, sim):
+        wp.copy(self.x_old, sim.state.particle_x)
+
+    def bounce_fluid(self, sim):
+        m, s = sim.model, sim.state
+        self.bounce.bounce(m.particle_type, m.particle_replica, m.particle_mass, self.x_old, s.particle_x,
+                           s.particle_v, self.dt)
+
+    def add_membrane_forces(self, sim):
+        s = sim.state
+        self.membrane.eval_forces(s.particle_x, s.particle_f)
+        if self.viscous:
+            self.membrane.eval_viscous_forces(s.particle_x, s.particle_v, s.particle_f, self.dt,
+                                              self.membrane_seed, s.step_counter)
+
+    def recentre(self, sim):
+        self.bounce.recentre(sim.state.particle_x)
+
+    # ---- state for block replays and checkpoints -------------------------------------------------
+    def mutable_arrays(self) -> dict:
+        """Device arrays that carry over between steps (besides the particle state): the bounce
+        counters and the cells' lattice offsets."""
+        return {"bounce_counters": self.bounce.counters, "cell_lattice_offset": self.bounce.cell_lattice_offset}
+
+    # ---- observables ------------------------------------------------------------------------------
+    def unwrapped_vertices(self, sim) -> np.ndarray:
+        """Vertex positions [cell_count, n, 3] µm in unwrapped coordinates (continuous in time)."""
+        n = self.membrane.vertices_per_cell
+        x = sim.state.particle_x.numpy()[self.vertex_offset:].astype(np.float64).reshape(self.cell_count, n, 3)
+        k = self.bounce.cell_lattice_offset.numpy().astype(np.float64)
+        box = sim.model
+        t = np.stack([k[:, 0] * box.box_lengths[0], k[:, 0] * box.box_shift + k[:, 1] * box.box_lengths[1],
+                      k[:, 2] * box.box_lengths[2]], axis=1)
+        return x + t[:, None, :]
+
+    def report(self, sim) -> dict:
+        """Bounces and fallbacks so far, relative area and volume deviation (worst cell)."""
+        counters = self.bounce.counters.numpy()
+        area, volume = self.membrane.cell_area_volume(sim.state.particle_x)
+        a0 = self.membrane.cell_area0.numpy().astype(np.float64)
+        v0 = self.membrane.cell_volume0.numpy().astype(np.float64)
+        return {"bounces": int(counters[0]), "bounce_fallbacks": int(counters[1]),
+                "area_deviation": float(np.max(np.abs(area / a0 - 1.0))),
+                "volume_deviation": float(np.max(np.abs(volume / v0 - 1.0)))}
+
+
+def add_cells(scene, model, state, meta, device, *, coupling: CouplingSettings = CouplingSettings()):
+    """Append the scene's cell(s) to a built fluid (``warpdld.builder.build``): membrane vertices as
+    MEMBRANE particles at the tail (at rest, fluid mass), the fluid inside labelled FLUID_INNER.
+
+    Returns (model, state, cells): new Model and State holding the extra particles, and the
+    ``CellsInFluid`` to assign to ``Simulation.cells``. meta gains ``cell_parameters`` (physical
+    MembraneParameters after the Ca rule), ``vertex_offset`` and ``inner_fluid_count``.
+    """
+    c, params, units = scene.cells, meta["params"], meta["units"]
+    mesh = load_cell_mesh(c.mesh)
+    vertices, stress_free = place_cell(mesh, c.area_um2, c.center_um, c.orientation_deg)
+    mesh = RBCMesh(vertices=vertices, stress_free=stress_free, triangles=mesh.triangles)
+    physical = cell_parameters(scene, meta)
+    edges = np.unique(np.sort(np.concatenate([mesh.triangles[:, [0, 1]], mesh.triangles[:, [1, 2]],
+                                              mesh.triangles[:, [2, 0]]]), axis=1), axis=0)
+    mean_l0 = float(np.linalg.norm(stress_free[edges[:, 0]] - stress_free[edges[:, 1]], axis=1).mean())
+    sim_membrane = physical.to_sim(units, mean_l0, area_um2=c.area_um2)
+
+    types = model.particle_type.numpy()
+    offset, nv = len(types), len(vertices)
+    n = offset + nv
+    x = np.concatenate([state.particle_x.numpy(), vertices.astype(np.float32)])
+    v = np.concatenate([state.particle_v.numpy(), np.zeros((nv, 3), np.float32)])
+    omega = np.concatenate([state.particle_omega.numpy(), np.zeros((nv, 3), np.float32)])
+    types = np.concatenate([types, np.full(nv, MEMBRANE, np.int32)])
+    box = model.box
+    new_model = make_model(types, np.concatenate([model.particle_mass.numpy(), np.full(nv, params.mass, np.float32)]),
+                           np.concatenate([model.particle_inertia.numpy(), np.full(nv, params.inertia, np.float32)]),
+                           model.box_lengths, model.box_periodic, model.box_shift, device=device)
+    new_model.replica_body_force.assign(model.replica_body_force.numpy())
+    new_model.replica_body_force_flip.assign(model.replica_body_force_flip.numpy())
+    new_state = make_state(x, v, omega, device=device)
+    cells = CellsInFluid(mesh, vertices, sim_membrane, params, box, offset, n, device,
+                         area0_um2=c.area_um2, volume0_um3=c.volume_um3, coupling=coupling,
+                         membrane_seed=scene.run.seed)
+    cells.bounce.label_fluid(new_model.particle_type, new_model.particle_replica, new_state.particle_x)
+    labelled = new_model.particle_type.numpy()
+    meta.update(cell_parameters=physical, vertex_offset=offset,
+                inner_fluid_count=int((labelled == FLUID_INNER).sum()),
+                fluid_count=int(((labelled == FLUID_INNER) | (labelled == FLUID_OUTER)).sum()))
+    return new_model, new_state, cells
+
+
+def cell_parameters(scene, meta) -> MembraneParameters:
+    """Physical membrane parameters of the scene's cell: Table I moduli from ``[cells]``, then with
+    flow.capillary_number > 0 µ set from Ca = γ̇ η D_r/µ (γ̇ = u_max/G) and κ, ka, kd, kv scaled with
+    it (Γ fixed), as the paper does."""
+    c, f, g = scene.cells, scene.fluid, scene.geometry
+    kT = 1.380649e-23 * f.temperature_K
+    tension = kT / 1e-12  # k_BT/µm² in N/m
+    base = MembraneParameters(
+        shear_modulus=c.shear_modulus_uN_m, bending_rigidity=c.bending_kT, spontaneous_curvature=c.spontaneous_curvature,
+        x0=c.x0, area_modulus_global=c.ka * tension * 1e6, area_modulus_local=c.kd * tension * 1e6,
+        volume_modulus=c.kv * kT / 1e-18, membrane_viscosity=c.membrane_viscosity_Pas_m)
+    if scene.flow.capillary_number <= 0.0:
+        return base
+    gap = g.gap_um if g.kind == "dld" else scene.box_um[2]
+    shear_rate = scene.flow.target_umax_um_s / gap
+    return base.for_capillary_number(scene.flow.capillary_number, shear_rate, f.viscosity_Pas, c.area_um2)
