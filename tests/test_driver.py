@@ -152,3 +152,23 @@ def test_signal_checkpoints_and_resume_finishes(scene, tmp_path):
     assert done.returncode == 0, done.stderr
     _, meta2 = load_checkpoint(str(out / "checkpoint.ckpt"))
     assert meta2["step"] == stop
+
+
+def test_rbc_dld_job_runs_with_cell_output_analysis_and_usd(tmp_path):
+    """The main job on its paper scene (full-size DLD cell with the 1000-vertex RBC), a few steps on
+    the CPU: cell frames, stats, the cell summary and the USD mesh trajectory are written, and nothing
+    ends inside the post or the plates."""
+    out = tmp_path / "rbc"
+    assert main(["run", "scenes/dld_rbc.toml", "--out", str(out), "--device", "cpu", "-o", "run.steps=6",
+                 "-o", "output.interval=3"]) == 0
+    with h5py.File(out / "out.h5") as f:
+        assert f["fields/cell/vertices_um"].shape == (2, 1000, 3)
+        assert f["static/cell/triangles"].shape == (1996, 3)
+        assert np.all(f["stats/inside_solids"][()] == 0)
+        assert np.all(f["stats/cell_volume_deviation"][()] < 0.01)
+        derived = json.loads(f.attrs["derived_json"])
+        assert derived["Ca"] == pytest.approx(0.1) and derived["inner_fluid_particles"] > 700
+        analysis = f["analysis"].attrs
+        assert 0.95 < analysis["cell_w_eff_mean"] < 1.05 and "cell_theta_span_deg" in analysis
+    usd = (out / "trajectory.usda").read_text()
+    assert "def Mesh \"cell\"" in usd

@@ -285,6 +285,8 @@ def run_scene(scene, out_dir: str, device: str, resume: bool) -> int:
                 rate = (s - step0) / max(time.perf_counter() - t0, 1e-9)
                 eta = (total - s) / max(rate, 1e-9)
                 extra = f"  T={row['temperature_kT']:.3f} kT  <vx>={row['mean_vx_um_s']:.4g} µm/s" if row else ""
+                if sim.uncaptured_blocks or sim.replayed_blocks:  # the slow paths of captured runs
+                    extra += f"  blocks uncaptured {sim.uncaptured_blocks} replayed {sim.replayed_blocks}"
                 print(f"step {s}/{total}  {rate:.3g} steps/s  ETA {eta:.0f} s{extra}", flush=True)
             if s % ck_every == 0 or s == total:
                 checkpoint()
