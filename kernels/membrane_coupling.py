@@ -54,13 +54,16 @@ def make_coefficients(gamma: float, cutoff: float, exponent: float, kT: float, d
 
 
 @wp.func
-def coupling_force(rij: wp.vec3, vij: wp.vec3, xi_ij: wp.vec3, coeff: CouplingCoefficients) -> wp.vec3:
+def coupling_force(rij: wp.vec3, vij: wp.vec3, xi_ij: wp.vec3, coeff: CouplingCoefficients,
+                   friction_scale: float, noise_scale: float) -> wp.vec3:
     """F_ij [k_BT/µm] on the first particle of a fluid–membrane pair (zero beyond r_c); ``xi_ij`` are
-    the pair's normals already multiplied by the pair sign σ_ij."""
+    the pair's normals already multiplied by the pair sign σ_ij. The scales are C and √C for a
+    cytosol particle (its side of the membrane has viscosity C η: γ → C γ), 1 otherwise."""
     r2 = wp.length_sq(rij)
     if r2 >= coeff.cutoff * coeff.cutoff or r2 == 0.0:
         return wp.vec3(0.0)
     r = wp.sqrt(r2)
     e = rij / r
     w = wp.pow(1.0 - r / coeff.cutoff, coeff.exponent)
-    return (-coeff.gamma * w * wp.dot(e, vij) + coeff.noise * wp.sqrt(w) * wp.dot(e, xi_ij)) * e
+    return (-(friction_scale * coeff.gamma) * w * wp.dot(e, vij)
+            + (noise_scale * coeff.noise) * wp.sqrt(w) * wp.dot(e, xi_ij)) * e

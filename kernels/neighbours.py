@@ -82,7 +82,11 @@ def wrap_position(x: wp.vec3, box: Box) -> wp.vec3:
 
 @wp.func
 def image_range(q: float, r: float, L: float, periodic: wp.int32) -> wp.vec2i:
-    """Image indices n for which q - n L lies within r of [0, L)."""
+    """Image indices n for which q - n L lies within r of [0, L). Empty for a non-finite q: a NaN
+    coordinate would otherwise turn into a loop over 2³² images (a hung kernel instead of a NaN that
+    the run's finite checks report)."""
+    if not wp.isfinite(q):
+        return wp.vec2i(0, -1)
     if periodic == 0:
         return wp.vec2i(0, 0)
     # the image q - nL reaches the box when -r <= q - nL < L + r

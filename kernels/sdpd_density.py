@@ -11,7 +11,7 @@ it stands for, and the fluid piles up against it.
 import warp as wp
 
 from .neighbours import Box, box_displacement
-from .particle_types import WALL
+from .particle_types import FLUID_INNER, WALL
 from .sdpd_smoothing import smoothing_w
 
 
@@ -41,8 +41,9 @@ def compute_density(
     density: wp.array(dtype=float),
     pressure_terms: wp.array(dtype=wp.vec2),
 ):
-    """density[i] = d_i [µm⁻³]; pressure_terms[i] = (p_i/d_i² [k_BT µm³], 1/d_i [µm³]), the two
-    per-particle factors the force pass reads for every neighbour (one 8-byte load).
+    """density[i] = d_i [µm⁻³]; pressure_terms[i] = (p_i/d_i² [k_BT µm³], ±1/d_i [µm³]), the two
+    per-particle factors the force pass reads for every neighbour (one 8-byte load); the sign of
+    the second is − for FLUID_INNER (the force pass's viscosity-contrast marker, |·| is 1/d).
     wall_pressure_term [k_BT µm³], per replica: the p/d² that WALL particles carry.
     Membrane vertices (i >= membrane_first) are no fluid volume: they neither count in a fluid
     particle's density nor have one (d0, pressure term 0; the force pass does not read it)."""
@@ -67,4 +68,7 @@ def compute_density(
         return
     density[i] = d
     inv_d = 1.0 / d
-    pressure_terms[i] = wp.vec2(eos_pressure(d, d0, p0, alpha, b) * inv_d * inv_d, inv_d)
+    marked = inv_d
+    if particle_type[i] == FLUID_INNER:  # the force pass reads the sign: inner–inner pairs have C η
+        marked = -inv_d
+    pressure_terms[i] = wp.vec2(eos_pressure(d, d0, p0, alpha, b) * inv_d * inv_d, marked)

@@ -15,6 +15,10 @@ Español–Revenga SDPD: A = 5η/3 − ζ, B = 5(ζ + η/3), no torques. ξ are 
 ``pair_random`` keyed on particle ids, σ_ij = +1 if id_i < id_j else −1: F_ji = −F_ij exactly, and
 r_ij × F_ij + N_ij + N_ji = 0 pair by pair, so one pass conserves linear and angular momentum.
 
+Viscosity contrast: a pair of two FLUID_INNER particles has C A, C B and √C the noise amplitudes
+(C = ``inner_scale``). The density pass marks inner particles by a negative 1/d in their pressure
+terms, so the force pass tells them apart from the one 8-byte load it makes anyway.
+
 Thread i writes only f[i] and torque[i] (pairs are stored from both sides; no atomics).
 Walls (v = 0, ω = 0, d = d0) enter as ordinary neighbours; they get no list, so their f is 0.
 Membrane vertices are the particles from ``membrane_first`` on (a contiguous tail the cell reordering
@@ -43,6 +47,8 @@ class SDPDCoefficients:
     noise_a: float  # √(2 k_BT A / dt)
     noise_ab: float  # √(2 k_BT (A+B) / dt)
     seed: wp.uint32
+    inner_scale: float  # C = η_in/η_out: friction factor of inner–inner pairs
+    inner_noise_scale: float  # √C
 
 
 @wp.kernel
@@ -81,12 +87,19 @@ def eval_sdpd_forces(
             xi_ij = pair_normals(key, id_i, id_j)
             if id_i > id_j:
                 xi_ij = -xi_ij
-            fm += coupling_force(box_displacement(xi - x[j], box), vi - v[j], xi_ij, coupling)
+            friction = float(1.0)
+            noise = float(1.0)
+            if pressure_terms[j][1] < 0.0:  # cytosol: the inner side has the inner viscosity
+                friction = coeff.inner_scale
+                noise = coeff.inner_noise_scale
+            fm += coupling_force(box_displacement(xi - x[j], box), vi - v[j], xi_ij, coupling, friction, noise)
         f[i] = fm
         torque[i] = wp.vec3()
         return
     wi = omega[i]
     pti = pressure_terms[i]
+    inner_i = pti[1] < 0.0
+    inv_di = wp.abs(pti[1])
     h2 = coeff.h * coeff.h
     fi = wp.vec3()
     ti = wp.vec3()
@@ -98,7 +111,12 @@ def eval_sdpd_forces(
             xi_ij = pair_normals(key, id_i, id_j)
             if id_i > id_j:
                 xi_ij = -xi_ij
-            fi += coupling_force(rij, vi - v[j], xi_ij, coupling)
+            friction = float(1.0)
+            noise = float(1.0)
+            if inner_i:
+                friction = coeff.inner_scale
+                noise = coeff.inner_noise_scale
+            fi += coupling_force(rij, vi - v[j], xi_ij, coupling, friction, noise)
             continue
         r2 = wp.length_sq(rij)
         if r2 >= h2:
@@ -107,15 +125,20 @@ def eval_sdpd_forces(
         e = rij / r
         fw = smoothing_f(coeff.kind, r, coeff.h)
         ptj = pressure_terms[j]
-        w = fw * pti[1] * ptj[1]
+        w = fw * inv_di * wp.abs(ptj[1])
         vij = vi - v[j]
         u = vij + (0.5 * coeff.spin_coupling) * wp.cross(rij, wi + omega[j])
-        f_diss = -(coeff.friction_a * w) * u - (coeff.friction_b * w * wp.dot(e, vij)) * e
+        friction = float(1.0)
+        noise = float(1.0)
+        if inner_i and ptj[1] < 0.0:
+            friction = coeff.inner_scale
+            noise = coeff.inner_noise_scale
+        f_diss = -(friction * coeff.friction_a * w) * u - (friction * coeff.friction_b * w * wp.dot(e, vij)) * e
         id_j = particle_id[j]
         xi_ij = pair_normals(key, id_i, id_j)
         if id_i > id_j:
             xi_ij = -xi_ij
-        f_rand = wp.sqrt(w) * (coeff.noise_a * xi_ij + ((coeff.noise_ab - coeff.noise_a) * wp.dot(e, xi_ij)) * e)
+        f_rand = (noise * wp.sqrt(w)) * (coeff.noise_a * xi_ij + ((coeff.noise_ab - coeff.noise_a) * wp.dot(e, xi_ij)) * e)
         fi += ((pti[0] + ptj[0]) * fw) * rij + f_diss + f_rand
         ti += wp.cross(rij, f_diss + f_rand)
     f[i] = fi

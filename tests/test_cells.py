@@ -25,8 +25,8 @@ def _pair_forces(rij: wp.array(dtype=wp.vec3), vij: wp.array(dtype=wp.vec3), coe
     k = wp.tid()
     key = step_key(seed, 7)
     xi = pair_normals(key, 2 * k, 2 * k + 1)  # ids 2k < 2k+1: sign +1 from i's side, -1 from j's
-    f_ij[k] = coupling_force(rij[k], vij[k], xi, coeff)
-    f_ji[k] = coupling_force(-rij[k], -vij[k], -xi, coeff)
+    f_ij[k] = coupling_force(rij[k], vij[k], xi, coeff, 1.0, 1.0)
+    f_ji[k] = coupling_force(-rij[k], -vij[k], -xi, coeff, 1.0, 1.0)
 
 
 def test_coupling_force_is_pair_antisymmetric_central_and_obeys_fluctuation_dissipation():
@@ -147,3 +147,35 @@ def test_cell_in_fluid_keeps_momentum_fluids_apart_and_membrane_tail_in_place(ce
     assert report["area_deviation"] < 0.01 and report["volume_deviation"] < 0.01
     v = state.particle_v.numpy()[off:]
     assert 0.8 < float((v**2).sum(axis=1).mean()) / 3.0 < 1.25  # vertices at the fluid's temperature
+
+
+def _pair_forces_of(types_inner, ratio, noise: bool):
+    """Force pass of a fixed 4 µm fluid box with the given particles FLUID_INNER (viscosity ratio C)."""
+    import dataclasses
+
+    from warpdld.fluid import choose_parameters
+    from warpdld.model import lattice_lengths, make_fluid_box
+
+    params, _, _ = choose_parameters()
+    params = dataclasses.replace(params.with_viscosity_ratio(ratio), dt=params.dt, thermal_noise=noise)
+    model, state = make_fluid_box(lattice_lengths((8, 8, 8), params.number_density), params, device="cpu", seed=5)
+    t = model.particle_type.numpy()
+    t[types_inner] = FLUID_INNER
+    model.particle_type.assign(t)
+    sim = Simulation(model, state, params, device="cpu", seed=2, cell_reorder=False)
+    return sim.state.particle_f.numpy().astype(np.float64)
+
+
+def test_viscosity_contrast_scales_only_inner_inner_pair_friction_and_noise():
+    """All-cytosol box: F(C) − F(1) = (C − 1) F_dissipative (no noise), and with noise the random part
+    grows as √C; a single cytosol particle among solvent has no inner–inner pair: forces unchanged."""
+    everyone = np.arange(512)
+    f1 = _pair_forces_of([], 1.0, noise=False)
+    f2 = _pair_forces_of(everyone, 2.0, noise=False)
+    f5 = _pair_forces_of(everyone, 5.0, noise=False)
+    np.testing.assert_allclose(f5 - f1, 4.0 * (f2 - f1), rtol=2e-3, atol=2e-3 * np.abs(f2 - f1).max())
+    assert np.abs(f2 - f1).max() > 1.0  # the dissipative part is there
+    n1, n4 = _pair_forces_of([], 1.0, noise=True) - f1, _pair_forces_of(everyone, 4.0, noise=True) - _pair_forces_of(everyone, 4.0, noise=False)
+    np.testing.assert_allclose(n4, 2.0 * n1, rtol=1e-3, atol=1e-3 * np.abs(n1).max())
+    lone = _pair_forces_of([7], 5.0, noise=True)
+    np.testing.assert_allclose(lone, _pair_forces_of([], 1.0, noise=True), rtol=1e-6, atol=1e-4)

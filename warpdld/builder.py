@@ -213,6 +213,8 @@ def build(scene, device, *, seed: int | None = None, settings: WallSettings | No
     lengths, shift, tiles = _block_lengths(geometry, 2.0 * (params.cutoff + params.skin))
     block, mean_density = equilibrated_block(params, lengths, shift, seed, device)
     params = calibrated_parameters(params, mean_density)
+    if scene.cells.count and scene.cells.viscosity_ratio != 1.0:  # cytosol C η: inner pairs, dt / C
+        params = params.with_viscosity_ratio(scene.cells.viscosity_ratio)
     x = wrap_host(tile_block(block, lengths, shift, tiles, geometry.z_range_um), geometry)
     d, _, _ = geometry.signed_distance(x, device=device)
     keep = d >= -geometry.wall_thickness_um

@@ -61,6 +61,8 @@ class SDPDParams:
         dt: time step [τ].
         viscosity_calibration: realised/nominal viscosity of the nominal A, B (``VISCOSITY_CALIBRATION``);
             the friction coefficients use η/κ and ζ/κ so that the realised viscosity is η.
+        inner_viscosity_ratio: C = η_in/η (cytosol to solvent): pairs of two FLUID_INNER particles
+            have C A, C B (and √C the noise); ``with_viscosity_ratio`` also divides dt by C.
     """
 
     kernel: str
@@ -80,6 +82,7 @@ class SDPDParams:
     thermal_noise: bool
     dt: float
     viscosity_calibration: float = 1.0
+    inner_viscosity_ratio: float = 1.0
 
     @property
     def friction_a(self) -> float:
@@ -116,6 +119,11 @@ class SDPDParams:
         """τ_ω = n I / A [τ]: spins relax to half the vorticity in this time."""
         return self.number_density * self.inertia / self.friction_a
 
+    def with_viscosity_ratio(self, ratio: float) -> "SDPDParams":
+        """The same fluid with cytosol of viscosity C η, and dt / C (for C > 1) so that the inner
+        pairs' friction Courant number stays that of the outer fluid."""
+        return dataclasses.replace(self, inner_viscosity_ratio=float(ratio), dt=self.dt / max(1.0, float(ratio)))
+
     def coefficients(self, seed: int) -> SDPDCoefficients:
         c = SDPDCoefficients()
         c.kind = KERNEL_KINDS[self.kernel]
@@ -127,6 +135,8 @@ class SDPDParams:
         c.noise_a = noise * math.sqrt(2.0 * self.kT * self.friction_a / self.dt)
         c.noise_ab = noise * math.sqrt(2.0 * self.kT * (self.friction_a + self.friction_b) / self.dt)
         c.seed = wp.uint32(seed & 0xFFFFFFFF)
+        c.inner_scale = self.inner_viscosity_ratio
+        c.inner_noise_scale = math.sqrt(self.inner_viscosity_ratio)
         return c
 
     def as_dict(self) -> dict:

@@ -410,9 +410,6 @@ def _resolve_cells(scene: Scene):
         c = dataclasses.replace(c, center_um=center)
     if c.count == 0:
         return c
-    if c.viscosity_ratio != 1.0:
-        raise InputError("cells.viscosity_ratio", c.viscosity_ratio, "1.0 (the paper's C = 1; a viscosity "
-                         "contrast is not implemented yet)")
     r, (x, y, z) = scene.cell_radius_um, c.center_um
     where = f"a centre with the cell's bounding sphere (radius {r:.2f} µm)"
     if not all(0 <= p < length for p, length in zip(c.center_um, g.box_um)):

@@ -16,6 +16,7 @@ import numpy as np
 
 from warpdld.errors import InputError
 from warpdld.fluid import choose_parameters, make_params, periodic_pairs
+from warpdld.kernels.particle_types import FLUID_INNER
 from warpdld.kernels.sdpd_smoothing import smoothing_f_host
 from warpdld.model import fluid_box_positions, lattice_lengths, make_fluid_box, make_model, make_state
 from warpdld.simulation import Simulation
@@ -23,9 +24,12 @@ from warpdld.simulation import Simulation
 from . import Row, check, register
 
 
-def _sim(cells, params, device, seed, velocity=None, periodic=(True, True, True)):
+def _sim(cells, params, device, seed, velocity=None, periodic=(True, True, True), inner: bool = False):
+    """Periodic fluid box; ``inner``: every particle FLUID_INNER (pairs with the cytosol's C η)."""
     L = lattice_lengths(cells, params.number_density)
     model, state = make_fluid_box(L, params, device=device, seed=seed, velocity=velocity, periodic=periodic)
+    if inner:
+        model.particle_type.fill_(int(FLUID_INNER))
     return Simulation(model, state, params, device=device, seed=seed + 1000), np.array(L)
 
 
@@ -106,11 +110,12 @@ PEAK_SHEAR_RATE = 0.693362
 
 @functools.lru_cache(maxsize=2)
 def _reverse_poiseuille(device: str, quick: bool, u_max: float = 0.0, relax_tau: float = 0.0,
-                        width_cells: int = 0):
+                        width_cells: int = 0, inner_ratio: float = 0.0):
     """Reverse Poiseuille flow (force +f for y < Ly/2, −f above), started from rest and sheared for
     ``STEADY_SHEAR_TAU`` (≥ 6 slowest-mode times τ₁ = ρ/(η k₁²), profile error e^−6 ~ 0.2 %) before
     sampling. Returns the η of the parabola fit, the spin-vs-vorticity fit, the profiles, and the run's
-    parameters.
+    parameters. ``inner_ratio`` C > 0: every particle is cytosol (FLUID_INNER) of viscosity C η, with
+    the time step divided by C as a cell scene does; the expected η is then C η.
 
     Spin: mean ω_z against ½(∇×v)_z = −½ ∂u/∂y of the *measured* profile, over the two high-shear
     bands (|y − reversal| ≤ Ly/8, where |½∇×v| ≥ ½ its maximum), in integral form: Σ ω_z dy over the
@@ -119,6 +124,9 @@ def _reverse_poiseuille(device: str, quick: bool, u_max: float = 0.0, relax_tau:
     ratio and are left out. The bin-wise least-squares slope of ω on the central-difference
     ½∇×v over the same bins is reported as well (noisier)."""
     params, _, _ = choose_parameters()
+    if inner_ratio:
+        params = params.with_viscosity_ratio(inner_ratio)
+    eta = params.eta * (inner_ratio or 1.0)
     cells, bins = ((6, 16, 6), 16) if quick else ((12, 48, 12), 48)
     if width_cells:
         cells = (width_cells, cells[1], width_cells)
@@ -126,14 +134,14 @@ def _reverse_poiseuille(device: str, quick: bool, u_max: float = 0.0, relax_tau:
     half = 0.5 * L[1]
     n = params.number_density
     u_max = u_max or PEAK_SHEAR_RATE * half / 4.0
-    f = 8.0 * params.eta * u_max / (n * half**2)
+    f = 8.0 * eta * u_max / (n * half**2)
 
     def shape(y):
         return np.where(y < half, y * (half - y), -(y - half) * (L[1] - y))
 
-    sim, _ = _sim(cells, params, device, seed=21)
+    sim, _ = _sim(cells, params, device, seed=21, inner=bool(inner_ratio))
     sim.model.set_body_force((f, 0.0, 0.0), flip=True)
-    tau = params.mass * n / (params.eta * (2.0 * math.pi / L[1]) ** 2)  # slowest mode
+    tau = params.mass * n / (eta * (2.0 * math.pi / L[1]) ** 2)  # slowest mode
     # the lattice start must first become amorphous (its global Q6 bond order falls from 0.24 to 0.02
     # by 2 τ; a lattice-memory fluid shears in layers, with a lower viscosity), then age to the steady
     # sheared state the calibration refers to
@@ -173,28 +181,31 @@ def _reverse_poiseuille(device: str, quick: bool, u_max: float = 0.0, relax_tau:
     spin_ratio_binwise = float((w[high] * half_vorticity[high]).sum() / (half_vorticity[high] ** 2).sum())
     info = dict(particles=sim.model.particle_count, box_um=L.tolist(), body_force=f, u_max=kappa * half**2 / 4,
                 steps=relax + samples * every, dt=params.dt, bins=bins, seed=sim.seed, start="rest",
-                relax_over_slowest_mode_time=relax * params.dt / tau)
+                relax_over_slowest_mode_time=relax * params.dt / tau, inner_viscosity_ratio=inner_ratio or 1.0)
     spin_info = dict(info, high_shear_bins=int(high.sum()), spin_ratio_binwise_fit=spin_ratio_binwise,
                      bin_ratios_high_shear=(w[high] / half_vorticity[high]).round(4).tolist())
-    return dict(eta=f * n / (2.0 * kappa), spin_ratio=spin_ratio, params=params, info=info,
+    return dict(eta=f * n / (2.0 * kappa), expected_eta=eta, spin_ratio=spin_ratio, params=params, info=info,
                 spin_info=spin_info, profile_u=u.tolist(), profile_omega=w.tolist())
 
 
 @register("viscosity")
 def viscosity(device: str, quick: bool, u_max: float = 0.0, relax_tau: float = 0.0, width_cells: int = 0,
-              **opts) -> list[Row]:
+              inner_ratio: float = 0.0, **opts) -> list[Row]:
     """η fitted to the reverse-Poiseuille profile, against the input η. Options: ``u_max`` [µm/τ] of the
     profile (default: ``PEAK_SHEAR_RATE`` × L_y/8, 2.0 full, 0.66 quick), ``relax_tau`` [τ] the least
     time sheared before sampling (default ``STEADY_SHEAR_TAU``; at least 6 slowest-mode times),
-    ``width_cells`` the box's lattice cells along x and z (0: 6 quick, 12 full)."""
+    ``width_cells`` the box's lattice cells along x and z (0: 6 quick, 12 full), ``inner_ratio`` C:
+    the fluid is all cytosol with the viscosity contrast C (expected C η; 0: plain fluid)."""
     if not u_max >= 0.0:
         raise InputError("--u-max", u_max, "a speed >= 0 µm/τ (0: the default)")
     if not relax_tau >= 0.0:
         raise InputError("--relax-tau", relax_tau, "a time >= 0 τ (0: the default)")
     if width_cells != 0 and not 4 <= width_cells <= 64:
         raise InputError("--width-cells", width_cells, "0 (the default) or 4 to 64 lattice cells")
-    r = _reverse_poiseuille(device, quick, float(u_max), float(relax_tau), int(width_cells))
-    return [check("viscosity", "shear_viscosity", r["eta"], r["params"].eta, "k_BT τ/µm³",
+    if not (inner_ratio == 0.0 or 0.1 <= inner_ratio <= 20.0):
+        raise InputError("--inner-ratio", inner_ratio, "0 (plain fluid) or a viscosity contrast 0.1 to 20")
+    r = _reverse_poiseuille(device, quick, float(u_max), float(relax_tau), int(width_cells), float(inner_ratio))
+    return [check("viscosity", "shear_viscosity", r["eta"], r["expected_eta"], "k_BT τ/µm³",
                   0.05 if quick else 0.03, relative=True, **r["info"])]
 
 
@@ -202,7 +213,7 @@ def viscosity(device: str, quick: bool, u_max: float = 0.0, relax_tau: float = 0
 def spin(device: str, quick: bool, **opts) -> list[Row]:
     """Mean spin against half the local vorticity of the measured profile (least-squares slope of
     ω_z on ½(∇×v)_z over the high-shear bins)."""
-    r = _reverse_poiseuille(device, quick, 0.0, 0.0, 0)  # the viscosity case's run (same cache key)
+    r = _reverse_poiseuille(device, quick, 0.0, 0.0, 0, 0.0)  # the viscosity case's run (same cache key)
     return [check("spin", "spin_over_half_vorticity", r["spin_ratio"], 1.0, "1", 0.05, **r["spin_info"])]
 
 
