@@ -15,8 +15,9 @@ Español–Revenga SDPD: A = 5η/3 − ζ, B = 5(ζ + η/3), no torques. ξ are 
 ``pair_random`` keyed on particle ids, σ_ij = +1 if id_i < id_j else −1: F_ji = −F_ij exactly, and
 r_ij × F_ij + N_ij + N_ji = 0 pair by pair, so one pass conserves linear and angular momentum.
 
-Viscosity contrast: a pair of two FLUID_INNER particles has C A, C B and √C the noise amplitudes
-(C = ``inner_scale``). The density pass marks inner particles by a negative 1/d in their pressure
+Viscosity contrast C: a pair of two FLUID_INNER particles has s A, s B and √s the noise amplitudes
+(s = ``inner_scale``, the friction factor that realises C η: ``SDPDParams.inner_friction_scale``); a
+cytosol particle's coupling to the membrane has C γ and √C (``inner_coupling_scale``). The density pass marks inner particles by a negative 1/d in their pressure
 terms, so the force pass tells them apart from the one 8-byte load it makes anyway.
 
 Thread i writes only f[i] and torque[i] (pairs are stored from both sides; no atomics).
@@ -47,8 +48,10 @@ class SDPDCoefficients:
     noise_a: float  # √(2 k_BT A / dt)
     noise_ab: float  # √(2 k_BT (A+B) / dt)
     seed: wp.uint32
-    inner_scale: float  # C = η_in/η_out: friction factor of inner–inner pairs
-    inner_noise_scale: float  # √C
+    inner_scale: float  # s: friction factor of inner–inner pairs (realises C = η_in/η_out)
+    inner_noise_scale: float  # √s
+    inner_coupling_scale: float  # C: the cytosol's coupling to the membrane (purely dissipative)
+    inner_coupling_noise_scale: float  # √C
 
 
 @wp.kernel
@@ -90,8 +93,8 @@ def eval_sdpd_forces(
             friction = float(1.0)
             noise = float(1.0)
             if pressure_terms[j][1] < 0.0:  # cytosol: the inner side has the inner viscosity
-                friction = coeff.inner_scale
-                noise = coeff.inner_noise_scale
+                friction = coeff.inner_coupling_scale
+                noise = coeff.inner_coupling_noise_scale
             fm += coupling_force(box_displacement(xi - x[j], box), vi - v[j], xi_ij, coupling, friction, noise)
         f[i] = fm
         torque[i] = wp.vec3()
@@ -114,8 +117,8 @@ def eval_sdpd_forces(
             friction = float(1.0)
             noise = float(1.0)
             if inner_i:
-                friction = coeff.inner_scale
-                noise = coeff.inner_noise_scale
+                friction = coeff.inner_coupling_scale
+                noise = coeff.inner_coupling_noise_scale
             fi += coupling_force(rij, vi - v[j], xi_ij, coupling, friction, noise)
             continue
         r2 = wp.length_sq(rij)

@@ -276,6 +276,7 @@ def accumulate_wall_bins(
 @wp.kernel
 def update_shear_forces(
     bins: WallBins,
+    surface_velocity: wp.array(dtype=wp.vec3),
     gain: float,
     velocity_quantum: float,
     length_quantum: float,
@@ -287,11 +288,14 @@ def update_shear_forces(
 ):
     """One thread per (replica, surface, patch cell). Fits u(d) = c0 + c1 d + c2 d² (weighted least
     squares, each component) to the mean velocities of its layers; the no-slip target of an inner
-    layer is the fit without its slip c0, c1 d + c2 d², and its force moves by gain × (target − mean)
-    (Fedosov & Karniadakis 2009: F ← F + C (v_target − v)). Clears the sums."""
+    layer is the fit with its intercept c0 replaced by the surface's velocity u_s (0 for resting
+    walls), u_s + c1 d + c2 d², and its force moves by gain × (target − mean) (Fedosov & Karniadakis
+    2009: F ← F + C (v_target − v)). Clears the sums."""
     t = wp.tid()
     if not is_due(step_counter, interval):
         return
+    cells = bins.patch_dims[0] * bins.patch_dims[1] * bins.patch_dims[2]
+    u_surface = surface_velocity[(t / cells) % SURFACE_COUNT]  # t = (replica, surface, patch cell)
     first = t * bins.layers
     m = wp.mat33()
     r0 = wp.vec3()
@@ -322,7 +326,7 @@ def update_shear_forces(
                 u = wp.vec3(float(sums[first + k, 0]), float(sums[first + k, 1]),
                             float(sums[first + k, 2])) * (velocity_quantum / w)
                 d = float(sums[first + k, 3]) * length_quantum / w
-                shear_force[first + k] = shear_force[first + k] + gain * (c1 * d + c2 * (d * d) - u)
+                shear_force[first + k] = shear_force[first + k] + gain * ((c1 * d + c2 * (d * d) + u_surface) - u)
     for k in range(bins.layers):
         for c in range(5):
             sums[first + k, c] = wp.int64(0)

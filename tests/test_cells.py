@@ -167,8 +167,12 @@ def _pair_forces_of(types_inner, ratio, noise: bool):
 
 
 def test_viscosity_contrast_scales_only_inner_inner_pair_friction_and_noise():
-    """All-cytosol box: F(C) − F(1) = (C − 1) F_dissipative (no noise), and with noise the random part
-    grows as √C; a single cytosol particle among solvent has no inner–inner pair: forces unchanged."""
+    """All-cytosol box: F(C) − F(1) = (s(C) − 1) F_dissipative with s − 1 = (C − 1)/(1 − a) (no noise),
+    and with noise the random part grows as √s; a single cytosol particle among solvent has no
+    inner–inner pair: forces unchanged."""
+    from warpdld.fluid import choose_parameters
+
+    scale = choose_parameters()[0].with_viscosity_ratio(4.0).inner_friction_scale
     everyone = np.arange(512)
     f1 = _pair_forces_of([], 1.0, noise=False)
     f2 = _pair_forces_of(everyone, 2.0, noise=False)
@@ -176,6 +180,6 @@ def test_viscosity_contrast_scales_only_inner_inner_pair_friction_and_noise():
     np.testing.assert_allclose(f5 - f1, 4.0 * (f2 - f1), rtol=2e-3, atol=2e-3 * np.abs(f2 - f1).max())
     assert np.abs(f2 - f1).max() > 1.0  # the dissipative part is there
     n1, n4 = _pair_forces_of([], 1.0, noise=True) - f1, _pair_forces_of(everyone, 4.0, noise=True) - _pair_forces_of(everyone, 4.0, noise=False)
-    np.testing.assert_allclose(n4, 2.0 * n1, rtol=1e-3, atol=1e-3 * np.abs(n1).max())
+    np.testing.assert_allclose(n4, math.sqrt(scale) * n1, rtol=1e-3, atol=1e-3 * np.abs(n1).max())
     lone = _pair_forces_of([7], 5.0, noise=True)
     np.testing.assert_allclose(lone, _pair_forces_of([], 1.0, noise=True), rtol=1e-6, atol=1e-4)

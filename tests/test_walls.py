@@ -260,3 +260,36 @@ def test_block_replay_restores_every_array_a_step_changes():
     changed = {k for k in first if not np.array_equal(first[k], before[k])}
     assert {"model/replica_body_force", "walls/wall_pressure_term", "walls/wall_shear_force",
             "gap/sums", "state/particle_x"} <= changed
+
+
+def test_shear_drive_moves_the_plates_and_holds_the_couette_profile():
+    """`flow.drive = "shear"`: no body force, the frozen plate particles carry ∓γ̇h/2 along x, the walls'
+    no-slip targets are those velocities, and after 600 steps the fluid still follows the line
+    between them (mean of the top and bottom quarters near ±¾ of the plate speed)."""
+    from warpdld.errors import InputError
+
+    scene = scene_from_dict({"geometry": {"kind": "plates", "box_um": [5.0, 5.0, 5.0]},
+                             "flow": {"drive": "shear", "shear_rate_per_s": 200.0, "zero_lateral_flux": False},
+                             "run": {"steps": 1}})
+    model, state, walls, meta = build(scene, "cpu")
+    speed = meta["plate_speed"]
+    assert meta["body_force"] == 0.0 and speed == pytest.approx(500e-6 / meta["units"].velocity_m_s)
+    x, v, t = state.particle_x.numpy(), state.particle_v.numpy(), model.particle_type.numpy()
+    top, bottom = (t == WALL) & (x[:, 2] > 2.5), (t == WALL) & (x[:, 2] < 2.5)
+    assert np.all(v[top, 0] == np.float32(speed)) and np.all(v[bottom, 0] == np.float32(-speed))
+    np.testing.assert_allclose(walls.surface_velocity.numpy()[:2, 0], [-speed, speed], rtol=1e-6)
+    sim = Simulation(model, state, meta["params"], device="cpu", seed=1)
+    sim.walls = walls
+    sim.run(600)
+    x, v, t = state.particle_x.numpy(), state.particle_v.numpy(), model.particle_type.numpy()
+    fluid = t == FLUID_OUTER
+    upper = v[fluid & (x[:, 2] > 3.75), 0].mean() / speed
+    lower = v[fluid & (x[:, 2] < 1.25), 0].mean() / speed
+    assert 0.6 < upper < 0.9 and -0.9 < lower < -0.6
+    assert np.all(v[t == WALL, 0][x[t == WALL, 2] > 2.5] == np.float32(speed))  # plates keep their speed
+    with pytest.raises(InputError, match="flow.drive"):
+        scene_from_dict({"geometry": {"kind": "dld"}, "flow": {"drive": "shear", "shear_rate_per_s": 1.0},
+                         "run": {"steps": 1}})
+    with pytest.raises(InputError, match="flow.shear_rate_per_s"):
+        scene_from_dict({"geometry": {"kind": "plates", "box_um": [5.0, 5.0, 5.0]}, "flow": {"drive": "shear"},
+                         "run": {"steps": 1}})

@@ -42,7 +42,7 @@ def fluid_parameters(scene):
                              "mach_target and the Reynolds number")
     length = g.gap_um if g.kind == "dld" else g.box_um[2]
     params, units, report = choose_parameters(number_density=f.number_density_per_um3, eta_phys_Pas=f.viscosity_Pas,
-                             temperature_K=f.temperature_K, u_target_um_s=scene.flow.target_umax_um_s,
+                             temperature_K=f.temperature_K, u_target_um_s=scene.flow_speed_um_s,
                              length_scale_um=length, cutoff_um=f.cutoff_um, kernel=f.kernel,
                              alpha=f.eos_exponent, mach_target=f.mach_target,
                              bulk_viscosity_ratio=f.bulk_viscosity_ratio, spin=f.spin,
@@ -221,8 +221,9 @@ def build(scene, device, *, seed: int | None = None, settings: WallSettings | No
     x, d = x[keep], d[keep]
     types = np.where(d >= 0.0, FLUID_OUTER, WALL).astype(np.int32)
 
-    u_target = scene.flow.target_umax_um_s * 1e-6 / units.velocity_m_s
-    force, u_mean = estimate_body_force(geometry, params, u_target)
+    u_target = scene.flow_speed_um_s * 1e-6 / units.velocity_m_s
+    shear = scene.flow.drive == "shear"
+    force, u_mean = (0.0, 0.0) if shear else estimate_body_force(geometry, params, u_target)
     if scene.flow.body_force_pN > 0.0:
         scale = scene.flow.body_force_pN * 1e-12 / units.force_N / force if force else 0.0
         force, u_mean = force * scale, u_mean * scale
@@ -231,9 +232,15 @@ def build(scene, device, *, seed: int | None = None, settings: WallSettings | No
     v = np.zeros_like(x)
     v[fluid] = rng.normal(0.0, math.sqrt(params.kT / params.mass), (int(fluid.sum()), 3))
     v[fluid] -= v[fluid].mean(axis=0)
-    if initial_flow and geometry.has_plates:
+    if initial_flow and geometry.has_plates and not shear:
         h = geometry.cell_um[2]
         v[fluid, 0] += 6.0 * u_mean * x[fluid, 2] * (h - x[fluid, 2]) / h**2
+    plate_speed = u_target if shear else 0.0  # the plates move at ±γ̇h/2 (frozen particles with a velocity)
+    if shear:
+        h = geometry.cell_um[2]
+        v[~fluid, 0] = np.where(x[~fluid, 2] > 0.5 * h, plate_speed, -plate_speed)
+        v[~fluid, 1:] = 0.0
+        v[fluid, 0] += plate_speed * (2.0 * x[fluid, 2] / h - 1.0)  # start on the Couette profile
     omega = np.zeros_like(x)
     if params.spin:
         omega[fluid] = rng.normal(0.0, math.sqrt(params.kT / params.inertia), (int(fluid.sum()), 3))
@@ -246,10 +253,12 @@ def build(scene, device, *, seed: int | None = None, settings: WallSettings | No
     walls = None
     if geometry.kind != "box":
         walls = Walls(geometry, params, model.replica_count, force, u_mean,
-                      scene.flow.zero_lateral_flux and geometry.kind == "dld", settings, device)
+                      scene.flow.zero_lateral_flux and geometry.kind == "dld", settings, device,
+                      plate_speed=plate_speed)
     meta = {"params": params, "units": units, "report": report, "geometry": geometry,
             "meshes": geometry.meshes(), "body_force": force, "body_force_pN": force * units.force_N * 1e12,
             "mean_velocity_estimate": u_mean, "mach_estimate": u_target / params.sound_speed,
+            "plate_speed": plate_speed,
             "fluid_count": int(fluid.sum()),
             "wall_count": int((~fluid).sum()), "block_lengths_um": lengths, "cells": None}
     if scene.cells.count:

@@ -222,9 +222,9 @@ def add_cells(scene, model, state, meta, device, *, coupling: CouplingSettings =
 
 def cell_parameters(scene, meta) -> MembraneParameters:
     """Physical membrane parameters of the scene's cell: Table I moduli from ``[cells]``, then with
-    flow.capillary_number > 0 µ set from Ca = γ̇ η D_r/µ (γ̇ = u_max/G) and κ, ka, kd, kv scaled with
-    it (Γ fixed), as the paper does."""
-    c, f, g = scene.cells, scene.fluid, scene.geometry
+    flow.capillary_number > 0 µ set from Ca = γ̇ η D_r/µ (γ̇ = ``Scene.flow_shear_rate_per_s``: u_max/G,
+    or the shear drive's rate) and κ, ka, kd, kv scaled with it (Γ fixed), as the paper does."""
+    c, f = scene.cells, scene.fluid
     kT = 1.380649e-23 * f.temperature_K
     tension = kT / 1e-12  # k_BT/µm² in N/m
     base = MembraneParameters(
@@ -233,6 +233,5 @@ def cell_parameters(scene, meta) -> MembraneParameters:
         volume_modulus=c.kv * kT / 1e-18, membrane_viscosity=c.membrane_viscosity_Pas_m)
     if scene.flow.capillary_number <= 0.0:
         return base
-    gap = g.gap_um if g.kind == "dld" else scene.box_um[2]
-    shear_rate = scene.flow.target_umax_um_s / gap
+    shear_rate = scene.flow_shear_rate_per_s
     return base.for_capillary_number(scene.flow.capillary_number, shear_rate, f.viscosity_Pas, c.area_um2)

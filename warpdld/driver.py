@@ -49,11 +49,11 @@ def derived_numbers(scene, meta) -> dict:
     """
     params, units, report = meta["params"], meta["units"], meta["report"]
     g, c, f = scene.geometry, scene.cells, scene.fluid
-    gap = g.gap_um if g.kind == "dld" else scene.box_um[2]
-    # the drive sets u_max: the target, or the target scaled by an explicit body force
-    u_max = scene.flow.target_umax_um_s * (meta["body_force"] / meta["design_body_force"]
-                                           if meta["design_body_force"] > 0 else 1.0)
-    shear_rate = u_max / gap  # 1/s
+    # the drive sets u_max: the target, or the target scaled by an explicit body force (the shear
+    # drive: the plates' speed γ̇h/2)
+    scale = meta["body_force"] / meta["design_body_force"] if meta["design_body_force"] > 0 else 1.0
+    u_max = scene.flow_speed_um_s * scale
+    shear_rate = scene.flow_shear_rate_per_s * scale  # 1/s
     d_r = math.sqrt(c.area_um2 / math.pi)  # µm
     kT = 1.380649e-23 * f.temperature_K
     if scene.flow.capillary_number > 0.0:
@@ -64,7 +64,6 @@ def derived_numbers(scene, meta) -> dict:
     dt_s = params.dt * units.time_s
     u_ave = meta["mean_velocity_estimate"] * units.velocity_m_s * 1e6  # µm/s
     passage_um = g.spacing_um if g.kind == "dld" else scene.box_um[0]
-    scale = u_max / scene.flow.target_umax_um_s
     return {
         "Re": float(report["reynolds"]) * scale, "Ma": float(report["mach"]) * scale,
         "Ca": shear_rate * f.viscosity_Pas * d_r * 1e-6 / mu,
@@ -73,7 +72,8 @@ def derived_numbers(scene, meta) -> dict:
         "shear_modulus_uN_m": mu * 1e6, "bending_kT": kappa / kT, "D_r_um": d_r,
         "shear_rate_per_s": shear_rate, "u_max_um_s": u_max,
         "U_ave_estimate_um_s": u_ave, "dt_s": dt_s, "dt_sim": params.dt,
-        "steps_per_post_passage": passage_um / max(u_ave, 1e-30) / dt_s,
+        # 0 when there is no mean flow (a box at rest, the shear drive)
+        "steps_per_post_passage": passage_um / u_ave / dt_s if u_ave > 1e-9 * u_max else 0.0,
         "body_force_pN": meta["body_force_pN"], "fluid_particles": meta["fluid_count"],
         "wall_particles": meta["wall_count"], "sound_speed_sim": params.sound_speed,
         "eta_sim": params.eta, "time_unit_s": units.time_s,
@@ -185,7 +185,7 @@ def run_scene(scene, out_dir: str, device: str, resume: bool) -> int:
                          "has no cell to export)")
     model, state, walls, meta = build(scene, device)
     cells = meta["cells"]
-    meta["design_body_force"] = estimate_body_force(
+    meta["design_body_force"] = 0.0 if scene.flow.drive == "shear" else estimate_body_force(
         meta["geometry"], meta["params"], scene.flow.target_umax_um_s * 1e-6 / meta["units"].velocity_m_s)[0]
     params, units = meta["params"], meta["units"]
     derived = derived_numbers(scene, meta)

@@ -40,6 +40,14 @@ BACKGROUND_PRESSURE_RATIO = 0.0
 VISCOSITY_CALIBRATION = {("lucy", 9.0): 1.42}
 
 
+#: Slope b of the realised shear viscosity against a friction factor s applied to every pair:
+#: η(s)/η = 1 + b (s − 1), less than 1 because part of η (kinetic, conservative) does not scale with
+#: the friction. Fitted through (1, 1) to three CPU quick reverse-Poiseuille runs of cytosol
+#: (``viscosity:inner_ratio``): s = 2, 2.245, 5.98 gave 1.803, 1.906, 4.66 η (fit within −3.7 %,
+#: +0.6 %, +0.2 %). Pairs of cytosol get s = 1 + (C − 1)/b, which realises C η (docs/cells.md).
+INNER_FRICTION_SLOPE = 0.737
+
+
 @dataclasses.dataclass(frozen=True)
 class SDPDParams:
     """One SDPD fluid in simulation units.
@@ -62,7 +70,8 @@ class SDPDParams:
         viscosity_calibration: realised/nominal viscosity of the nominal A, B (``VISCOSITY_CALIBRATION``);
             the friction coefficients use η/κ and ζ/κ so that the realised viscosity is η.
         inner_viscosity_ratio: C = η_in/η (cytosol to solvent): pairs of two FLUID_INNER particles
-            have C A, C B (and √C the noise); ``with_viscosity_ratio`` also divides dt by C.
+            have s A, s B and √s the noise, s = ``inner_friction_scale``; ``with_viscosity_ratio``
+            also divides dt by s.
     """
 
     kernel: str
@@ -119,10 +128,17 @@ class SDPDParams:
         """τ_ω = n I / A [τ]: spins relax to half the vorticity in this time."""
         return self.number_density * self.inertia / self.friction_a
 
+    @property
+    def inner_friction_scale(self) -> float:
+        """s = 1 + (C − 1)/b: the friction factor of cytosol pairs that realises C η
+        (b = ``INNER_FRICTION_SLOPE``; s = 1 for C = 1)."""
+        return 1.0 + (self.inner_viscosity_ratio - 1.0) / INNER_FRICTION_SLOPE
+
     def with_viscosity_ratio(self, ratio: float) -> "SDPDParams":
-        """The same fluid with cytosol of viscosity C η, and dt / C (for C > 1) so that the inner
+        """The same fluid with cytosol of viscosity C η, and dt / s (for s > 1) so that the inner
         pairs' friction Courant number stays that of the outer fluid."""
-        return dataclasses.replace(self, inner_viscosity_ratio=float(ratio), dt=self.dt / max(1.0, float(ratio)))
+        d = dataclasses.replace(self, inner_viscosity_ratio=float(ratio))
+        return dataclasses.replace(d, dt=self.dt / max(1.0, d.inner_friction_scale))
 
     def coefficients(self, seed: int) -> SDPDCoefficients:
         c = SDPDCoefficients()
@@ -135,8 +151,10 @@ class SDPDParams:
         c.noise_a = noise * math.sqrt(2.0 * self.kT * self.friction_a / self.dt)
         c.noise_ab = noise * math.sqrt(2.0 * self.kT * (self.friction_a + self.friction_b) / self.dt)
         c.seed = wp.uint32(seed & 0xFFFFFFFF)
-        c.inner_scale = self.inner_viscosity_ratio
-        c.inner_noise_scale = math.sqrt(self.inner_viscosity_ratio)
+        c.inner_scale = self.inner_friction_scale
+        c.inner_noise_scale = math.sqrt(self.inner_friction_scale)
+        c.inner_coupling_scale = self.inner_viscosity_ratio
+        c.inner_coupling_noise_scale = math.sqrt(self.inner_viscosity_ratio)
         return c
 
     def as_dict(self) -> dict:

@@ -120,7 +120,8 @@ class Cells:
     ka: float = _f(60360.0, "k_BT/µm²", "global area constraint coefficient", gt=0)
     kd: float = _f(1207.0, "k_BT/µm²", "local area constraint coefficient", ge=0)
     kv: float = _f(60360.0, "k_BT/µm³", "global volume constraint coefficient", gt=0)
-    viscosity_ratio: float = _f(1.0, "", "C = η_in/η_out of cytosol to solvent", gt=0)
+    viscosity_ratio: float = _f(1.0, "", "C = η_in/η_out of cytosol to solvent (dt shrinks by about C)",
+                                ge=0.5, le=20)
     membrane_viscosity_Pas_m: float = _f(0.0, "Pa·s·m", "membrane viscosity; 0 = none", ge=0)
 
 
@@ -132,9 +133,14 @@ class Flow:
                               "target_umax_um_s", ge=0)
     target_umax_um_s: float = _f(1000.0, "µm/s", "maximum velocity in the gap the body force is chosen for",
                                  gt=0)
-    capillary_number: float = _f(0.0, "", "Ca = γ̇ηD_r/µ with γ̇ = u_max/G; > 0 sets µ (and κ, ka, kd, kv "
-                                 "by the same factor, Γ fixed); 0 = use shear_modulus_uN_m", ge=0)
+    capillary_number: float = _f(0.0, "", "Ca = γ̇ηD_r/µ with γ̇ = u_max/G (or flow.shear_rate_per_s); "
+                                 "> 0 sets µ (and κ, ka, kd, kv by the same factor, Γ fixed); 0 = use "
+                                 "shear_modulus_uN_m", ge=0)
     zero_lateral_flux: bool = _f(True, "", "adaptive force along y keeps the net flux along y zero")
+    drive: str = _f("body_force", "", "`body_force` (pressure-driven flow along x) or `shear` (plates "
+                    "only: plane Couette flow, the top plate moving at +γ̇h/2 and the bottom one at "
+                    "−γ̇h/2 along x, no body force)", choices=("body_force", "shear"))
+    shear_rate_per_s: float = _f(0.0, "1/s", "γ̇ of the `shear` drive (> 0 there; it also sets Ca)", ge=0)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -192,6 +198,22 @@ class Scene:
     def box_um(self) -> tuple[float, float, float]:
         """Domain size [Lx, Ly, Lz] in µm."""
         return self.geometry.box_um
+
+    @property
+    def flow_speed_um_s(self) -> float:
+        """The largest flow speed the drive aims at [µm/s]: flow.target_umax_um_s, or γ̇h/2 (shear)."""
+        if self.flow.drive == "shear":
+            return 0.5 * self.flow.shear_rate_per_s * self.box_um[2]
+        return self.flow.target_umax_um_s
+
+    @property
+    def flow_shear_rate_per_s(self) -> float:
+        """The shear rate of the capillary number [1/s]: u_max/G (G the gap, or the plate distance), or
+        γ̇ of the shear drive."""
+        if self.flow.drive == "shear":
+            return self.flow.shear_rate_per_s
+        gap = self.geometry.gap_um if self.geometry.kind == "dld" else self.box_um[2]
+        return self.flow.target_umax_um_s / gap
 
     @property
     def cell_radius_um(self) -> float:
@@ -289,6 +311,7 @@ def _build(raw: dict, source: str, overrides: tuple[str, ...]) -> Scene:
     scene = dataclasses.replace(scene, cells=_resolve_cells(scene))
     _check_run(scene)
     _check_output(scene)
+    _check_flow(scene)
     return scene
 
 
@@ -429,6 +452,15 @@ def _resolve_cells(scene: Scene):
             raise InputError("cells.center_um", list(c.center_um), f"{where} clear of the post (its "
                              f"centre is {inside})")
     return c
+
+
+def _check_flow(scene: Scene) -> None:
+    f = scene.flow
+    if f.drive == "shear" and scene.geometry.kind != "plates":
+        raise InputError("flow.drive", f.drive, f"`body_force` for geometry.kind = {scene.geometry.kind!r} "
+                         "(`shear` needs plates)")
+    if f.drive == "shear" and not f.shear_rate_per_s > 0.0:
+        raise InputError("flow.shear_rate_per_s", f.shear_rate_per_s, "> 0 with flow.drive = `shear`")
 
 
 def _check_run(scene: Scene) -> None:

@@ -93,6 +93,8 @@ class Walls:
         device: Warp device.
 
     Attributes:
+        surface_velocity: vec3 [3], velocity of the bottom plate, the top plate and the post [µm/τ] (the
+            no-slip target; ∓plate_speed along x for the shear drive, else 0).
         wall_shear_force: vec3 [bins], adaptive tangential force per bin [k_BT/µm].
         wall_density_force: float [replicas × 3 × density_layers], adaptive normal force [k_BT/µm].
         wall_pressure_term: float [replicas], p/d² the wall particles carry [k_BT µm³] (the fluid's mean
@@ -103,7 +105,8 @@ class Walls:
     """
 
     def __init__(self, geometry: SolidGeometry, params, replica_count: int, body_force: float,
-                 mean_velocity_estimate: float, zero_lateral_flux: bool, settings: WallSettings, device):
+                 mean_velocity_estimate: float, zero_lateral_flux: bool, settings: WallSettings, device,
+                 plate_speed: float = 0.0):
         h = geometry.cell_um[2]
         rho = params.mass * params.number_density
         tau_p = h * h * rho / (math.pi**2 * params.eta)
@@ -149,6 +152,11 @@ class Walls:
         self.drive_integral = wp.zeros(self.replica_count, dtype=float, device=dev)
         self.drive_mean_velocity = wp.zeros(self.replica_count, dtype=wp.vec3, device=dev)
         self.pressure_sums = wp.zeros((self.replica_count, 2), dtype=wp.int64, device=dev)
+        # no-slip target at each surface: the plates of the shear drive move at ∓plate_speed along x
+        surface_velocity = np.zeros((kw.SURFACE_COUNT, 3), np.float32)
+        surface_velocity[0, 0], surface_velocity[1, 0] = -plate_speed, plate_speed
+        self.plate_speed = float(plate_speed)
+        self.surface_velocity = wp.array(surface_velocity, dtype=wp.vec3, device=dev)
         # p(d0)/d0² until (unless) matched to the fluid's mean
         self.wall_pressure_term = wp.full(self.replica_count, params.reference_pressure_term, dtype=float,
                                           device=dev)
@@ -207,7 +215,7 @@ class Walls:
                           self.density_gain, counter, st.update_interval],
                   outputs=[self.wall_density_counts, self.wall_density_force, self.layer_density], device=dev)
         wp.launch(kw.update_shear_forces, rs * self.patch_cells,
-                  inputs=[self.bins, self.shear_gain, vq, lq, counter, st.update_interval],
+                  inputs=[self.bins, self.surface_velocity, self.shear_gain, vq, lq, counter, st.update_interval],
                   outputs=[self.wall_bin_sums, self.wall_shear_force], device=dev)
         wp.launch(kw.reset_samples, 1, inputs=[counter, st.update_interval], outputs=[self.samples], device=dev)
         if st.match_wall_pressure:

@@ -12,7 +12,7 @@ import importlib
 import math
 from typing import Callable
 
-_CASE_MODULES = ("neighbours", "fluid", "walls", "rbc")
+_CASE_MODULES = ("neighbours", "fluid", "walls", "rbc", "cells")
 _REGISTRY: dict[str, Callable] = {}
 
 

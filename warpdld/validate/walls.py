@@ -242,6 +242,70 @@ def case_poiseuille(device: str, quick: bool, seed: int = 1, h5: str = "", numbe
     ]
 
 
+@register("couette")
+def case_couette(device: str, quick: bool, seed: int = 1, h5: str = "", shear_rate: float = 200.0,
+                 steps: int = 0) -> list[Row]:
+    """Plane Couette flow between moving plates (the ``shear`` drive): the plates at ∓γ̇h/2 along x,
+    no body force. Checks the bulk shear rate against γ̇ (a line fitted farther than one cutoff
+    from both plates), the slip of that line at the plates, the worst deviation of any bin (the
+    near-wall ones included) from the ideal line, and that no particle ends inside a plate.
+    Options: ``shear_rate`` γ̇ [1/s] (default 200: plate speed 500 µm/s quick, 1000 µm/s full, like the
+    Poiseuille case's u_max), ``steps`` the total (1/7 develops)."""
+    _check_h5(h5)
+    if not shear_rate > 0.0:
+        raise InputError("--shear-rate", shear_rate, "a shear rate > 0 [1/s]")
+    if not steps >= 0:
+        raise InputError("--steps", steps, "a value >= 0 (0: the default)")
+    lengths = (5.0, 5.0, 5.0) if quick else (10.0, 10.0, 10.0)
+    tol_rate, tol_slip, tol_profile = (0.10, 0.05, 0.10) if quick else (0.05, 0.02, 0.05)
+    scene = _scene({"kind": "plates", "box_um": list(lengths)}, {},
+                   {"drive": "shear", "shear_rate_per_s": float(shear_rate), "zero_lateral_flux": False}, seed)
+    from ..builder import fluid_parameters
+
+    params = fluid_parameters(scene)[0]
+    h = lengths[2]
+    tau1 = h * h * params.mass * params.number_density / (math.pi**2 * params.eta) / params.dt
+    develop, average = int(max(10 * tau1, AGING_TAU / params.dt)), int((150 if quick else 60) * tau1)
+    if steps:
+        develop, average = steps // 7, steps - steps // 7
+    bin_z = 0.25
+    grid = {"profile": ((0.0, 0.0, 0.0), (lengths[0], lengths[1], bin_z), (1, 1, int(round(h / bin_z))))}
+    sim, walls, meta, samplers, blocks, seconds = _run(scene, device, develop, average, grid, initial_flow=False)
+    p, speed = meta["params"], meta["plate_speed"]
+
+    def fit(field):
+        z, u = field.centres(2), field.velocity[0, 0, :, 0]
+        bulk = (z > p.cutoff) & (z < h - p.cutoff)
+        slope, intercept = np.polyfit(z[bulk] - 0.5 * h, u[bulk], 1)
+        return slope, intercept, z, u
+
+    rates = [fit(samplers["profile"].field(raw=r))[0] * h / (2.0 * speed) for r in blocks["profile"]]
+    slope, intercept, z, u = fit(samplers["profile"].field(raw=_combined(blocks["profile"])))
+    ideal = speed * (2.0 * z / h - 1.0)
+    slip = 0.5 * ((speed - (slope * 0.5 * h + intercept)) + ((-slope * 0.5 * h + intercept) + speed)) / speed
+    worst = float(np.max(np.abs(u - ideal)) / speed)
+    report = walls.report(sim)
+    extra = {"device": str(sim.device), "quick": quick, "shear_rate_per_s": float(shear_rate),
+             "plate_speed_um_s": speed * meta["units"].velocity_m_s * 1e6, "steps": develop + average,
+             "seconds": round(seconds, 1), "particles": meta["fluid_count"] + meta["wall_count"],
+             "u_over_plate_speed": [round(float(v), 4) for v in u / speed],
+             "rate_blocks_over_input": [round(float(r), 4) for r in rates],
+             "replayed_blocks": report["replayed_blocks"], "uncaptured_blocks": report["uncaptured_blocks"]}
+    if h5:
+        field = samplers["profile"].field(raw=_combined(blocks["profile"]))
+        _write_h5(h5, scene, meta, sim.step_count, {"flow_field": (field, False)},
+                  {"shear_rate_over_input": slope * h / (2.0 * speed), "slip": slip})
+    inside = walls.count_inside(sim)
+    return [
+        check("couette", "bulk_shear_rate_over_input", slope * h / (2.0 * speed), 1.0, "", tol_rate,
+              standard_error=_standard_error(rates), **extra),
+        check("couette", "slip_over_plate_speed", slip, 0.0, "", tol_slip, **extra),
+        check("couette", "worst_bin_deviation_over_plate_speed", worst, 0.0, "", tol_profile, **extra),
+        Row("couette", "particles_inside_walls", float(inside), 0.0, "", 0.0, inside == 0,
+            {"reflections": report["reflections"], "reflection_fallbacks": report["reflection_fallbacks"], **extra}),
+    ]
+
+
 @register("stream-width")
 def case_stream_width(device: str, quick: bool, row_shift: float = 2.4, seed: int = 1, steps: int = 0,
                       h5: str = "", cutoff: float = 0.0, shear_gain: float = -1.0,
