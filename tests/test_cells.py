@@ -102,7 +102,7 @@ def _momentum(sim):
     return (sim.model.particle_mass.numpy()[:, None] * v).sum(axis=0)
 
 
-def test_cell_is_built_at_the_particle_tail_with_its_cytosol_labelled(cell_in_box):
+def test_cell_is_built_at_the_particle_tail_relaxed_with_its_cytosol_labelled(cell_in_box):
     scene, model, state, meta = cell_in_box
     cells = meta["cells"]
     types = model.particle_type.numpy()
@@ -110,8 +110,14 @@ def test_cell_is_built_at_the_particle_tail_with_its_cytosol_labelled(cell_in_bo
     # cytosol: number density times the cell volume, within the lattice's granularity
     assert meta["inner_fluid_count"] == pytest.approx(9.0 * scene.cells.volume_um3, rel=0.03)
     area, volume = cells.membrane.cell_area_volume(state.particle_x)
-    assert area[0] == pytest.approx(scene.cells.area_um2, rel=1e-4)
-    assert volume[0] == pytest.approx(scene.cells.volume_um3, rel=0.01)
+    # relaxed in the model (the constraints' compliance leaves A and V within 0.2 % of their targets),
+    # with the paper's rest semi-axes (rbc-shape: a0 = 4.277, b0 = 4.272, c0 = 1.442 µm)
+    assert area[0] == pytest.approx(scene.cells.area_um2, rel=2e-3)
+    assert volume[0] == pytest.approx(scene.cells.volume_um3, rel=2e-3)
+    from warpdld.analysis.cell_shape import measure_cell_shape
+
+    shape = measure_cell_shape(state.particle_x.numpy()[cells.vertex_offset:].astype(np.float64), cells.triangles)
+    np.testing.assert_allclose(shape.semi_axes, (4.277, 4.272, 1.442), rtol=0.02)
 
 
 def test_cell_in_fluid_keeps_momentum_fluids_apart_and_membrane_tail_in_place(cell_in_box):

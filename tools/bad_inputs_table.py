@@ -33,6 +33,8 @@ CASES = [
     ("cell overlapping the post", "[cells]\ncount = 1\ncenter_um = [17.5, 17.5, 5.0]\n", ["run", "bad.toml"]),
     ("cell through a plate", "[cells]\ncount = 1\ncenter_um = [0.0, 17.5, 2.0]\n", ["run", "bad.toml"]),
     ("missing mesh file", "[cells]\ncount = 1\nmesh = \"rbc.off\"\n", ["run", "bad.toml"]),
+    ("shear drive without plates", "[run]\nsteps = 10\n[flow]\ndrive = \"shear\"\nshear_rate_per_s = 100.0\n",
+     ["run", "bad.toml"]),
     ("viscosity contrast out of range", "[cells]\ncount = 1\nviscosity_ratio = 50.0\n", ["run", "bad.toml"]),
     ("USD export of nothing (no cell, no particles field)",
      "[geometry]\nkind = \"box\"\nbox_um = [10.0, 10.0, 10.0]\n[run]\nsteps = 10\n[output]\nusd = true\nfields = [\"stats\"]\n",

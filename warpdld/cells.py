@@ -30,7 +30,7 @@ from .errors import InputError
 from .kernels.membrane_bounce import MembraneBounce
 from .kernels.membrane_coupling import friction_for_no_slip, make_coefficients
 from .kernels.particle_types import FLUID_INNER, FLUID_OUTER, MEMBRANE
-from .membrane import MembraneModel, MembraneParameters
+from .membrane import MembraneModel, MembraneParameters, relax_fire
 from .model import make_model, make_state
 from .rbc_mesh import RBCMesh, load_rbc_mesh, validate_mesh
 
@@ -76,14 +76,44 @@ def load_cell_mesh(spec: str) -> RBCMesh:
     return RBCMesh(vertices=v, stress_free=v.copy(), triangles=t)
 
 
-def place_cell(mesh: RBCMesh, area_um2: float, center_um, orientation_deg) -> tuple[np.ndarray, np.ndarray]:
-    """(vertices, stress-free vertices) [n, 3] µm of one cell: scaled to the area A, the rest shape
-    rotated to the orientation and centred (volume centroid) at ``center_um``."""
+#: Largest vertex force [k_BT/µm] at which the start shape counts as relaxed (at Table I's µ; the
+#: quick rbc-shape case: semi-axes within 0.1 % of the fully relaxed ones).
+RELAX_FORCE_TOLERANCE = 1e-2
+RELAX_MAX_STEPS = 20000
+
+
+def relaxed_shape(vertices: np.ndarray, mesh: RBCMesh, physical: MembraneParameters, units, area_um2: float,
+                  volume_um3: float) -> np.ndarray:
+    """The equilibrium of the membrane model from ``vertices`` [n, 3] µm (FIRE, float64, CPU): the cell
+    starts at rest in its own model's shape, not in the mesh file's (for the shipped mesh W_eff would
+    relax by about 7 % in the first milliseconds of a run otherwise). The shape depends on the moduli
+    only through their ratios, which the Ca rule keeps, so it is relaxed at Table I's µ, where the
+    force tolerance is calibrated."""
+    at_table_i = physical.with_shear_modulus(MembraneParameters().shear_modulus)
+    tri = mesh.triangles
+    edges = np.unique(np.sort(np.concatenate([tri[:, [0, 1]], tri[:, [1, 2]], tri[:, [2, 0]]]), axis=1), axis=0)
+    mean_l0 = float(np.linalg.norm(mesh.stress_free[edges[:, 0]] - mesh.stress_free[edges[:, 1]], axis=1).mean())
+    model = MembraneModel(mesh, at_table_i.to_sim(units, mean_l0, area_um2=area_um2), device="cpu",
+                          dtype=wp.float64, area0=area_um2, volume0=volume_um3)
+    result = relax_fire(model, vertices, None, RELAX_MAX_STEPS, RELAX_FORCE_TOLERANCE)
+    if result.max_force >= RELAX_FORCE_TOLERANCE:
+        raise InputError("cells.mesh", "(its shape)", f"a membrane that relaxes within {RELAX_MAX_STEPS} FIRE "
+                         f"steps (largest force left {result.max_force:.3g} k_BT/µm)")
+    return result.x
+
+
+def place_cell(mesh: RBCMesh, area_um2: float, center_um, orientation_deg,
+               relax=None) -> tuple[np.ndarray, np.ndarray]:
+    """(vertices, stress-free vertices) [n, 3] µm of one cell: scaled to the area A, relaxed by
+    ``relax(vertices, scaled mesh)`` if given, rotated to the orientation and centred (volume
+    centroid) at ``center_um``."""
     tri = mesh.triangles
     a, b, c = (mesh.vertices[tri[:, k]] for k in range(3))
     area = 0.5 * np.linalg.norm(np.cross(b - a, c - a), axis=1).sum()
     scale = math.sqrt(area_um2 / area)
     x = mesh.vertices * scale
+    if relax is not None:
+        x = relax(x, RBCMesh(vertices=x, stress_free=mesh.stress_free * scale, triangles=tri))
     a, b, c = (x[tri[:, k]] for k in range(3))
     vol6 = np.einsum("ij,ij->i", a, np.cross(b, c))
     centroid = ((a + b + c) * vol6[:, None]).sum(0) / (4.0 * vol6.sum())
@@ -179,7 +209,8 @@ class CellsInFluid:
 
 def add_cells(scene, model, state, meta, device, *, coupling: CouplingSettings = CouplingSettings()):
     """Append the scene's cell(s) to a built fluid (``warpdld.builder.build``): membrane vertices as
-    MEMBRANE particles at the tail (at rest, fluid mass), the fluid inside labelled FLUID_INNER.
+    MEMBRANE particles at the tail (at rest, fluid mass, in the model's relaxed shape), the fluid
+    inside labelled FLUID_INNER.
 
     Returns (model, state, cells): new Model and State holding the extra particles, and the
     ``CellsInFluid`` to assign to ``Simulation.cells``. meta gains ``cell_parameters`` (physical
@@ -187,9 +218,10 @@ def add_cells(scene, model, state, meta, device, *, coupling: CouplingSettings =
     """
     c, params, units = scene.cells, meta["params"], meta["units"]
     mesh = load_cell_mesh(c.mesh)
-    vertices, stress_free = place_cell(mesh, c.area_um2, c.center_um, c.orientation_deg)
-    mesh = RBCMesh(vertices=vertices, stress_free=stress_free, triangles=mesh.triangles)
     physical = cell_parameters(scene, meta)
+    relax = lambda x, scaled: relaxed_shape(x, scaled, physical, units, c.area_um2, c.volume_um3)  # noqa: E731
+    vertices, stress_free = place_cell(mesh, c.area_um2, c.center_um, c.orientation_deg, relax=relax)
+    mesh = RBCMesh(vertices=vertices, stress_free=stress_free, triangles=mesh.triangles)
     edges = np.unique(np.sort(np.concatenate([mesh.triangles[:, [0, 1]], mesh.triangles[:, [1, 2]],
                                               mesh.triangles[:, [2, 0]]]), axis=1), axis=0)
     mean_l0 = float(np.linalg.norm(stress_free[edges[:, 0]] - stress_free[edges[:, 1]], axis=1).mean())

@@ -373,3 +373,47 @@ class MembraneModel:
         """Area [µm²] and volume [µm³] of each cell, shape [cell_count] each."""
         self.compute_area_volume(particle_x)
         return self.cell_area.numpy().astype(np.float64), self.cell_volume.numpy().astype(np.float64)
+
+
+@dataclasses.dataclass
+class Relaxation:
+    """Result of one FIRE minimisation: positions [n, 3] µm, steps taken, final max force [k_BT/µm]."""
+
+    x: np.ndarray
+    steps: int
+    max_force: float
+
+
+def relax_fire(model: MembraneModel, x: np.ndarray, external: np.ndarray | None, max_steps: int,
+               force_tolerance: float, dt_max: float = 1e-3) -> Relaxation:
+    """Minimise membrane energy minus external work with FIRE (unit masses, standard parameters)."""
+    xa = model.positions_from(x)
+    fa = wp.zeros_like(xa)
+
+    def forces(pos):
+        xa.assign(pos)
+        fa.zero_()
+        model.eval_forces(xa, fa)
+        f = fa.numpy()
+        return f + external if external is not None else f
+
+    x = x.copy()
+    v = np.zeros_like(x)
+    dt, alpha, n_positive = 0.1 * dt_max, 0.1, 0
+    f = forces(x)
+    for step in range(max_steps):
+        max_force = float(np.abs(f).max())
+        if max_force < force_tolerance:
+            return Relaxation(x, step, max_force)
+        if np.sum(f * v) > 0.0:
+            v = (1.0 - alpha) * v + alpha * f * (np.linalg.norm(v) / np.linalg.norm(f))
+            n_positive += 1
+            if n_positive > 5:
+                dt, alpha = min(1.1 * dt, dt_max), 0.99 * alpha
+        else:
+            v[:] = 0.0
+            dt, alpha, n_positive = 0.5 * dt, 0.1, 0
+        v += dt * f
+        x += dt * v
+        f = forces(x)
+    return Relaxation(x, max_steps, float(np.abs(f).max()))

@@ -17,7 +17,6 @@ converged when the largest vertex force is below ``force_tolerance`` [k_BT/µm].
 from __future__ import annotations
 
 import csv
-import dataclasses
 import os
 
 import numpy as np
@@ -25,7 +24,8 @@ import warp as wp
 
 from ..analysis.cell_shape import measure_cell_shape
 from ..errors import InputError
-from ..membrane import TABLE_I_AREA_UM2, TABLE_I_TEMPERATURE_K, TABLE_I_VOLUME_UM3, MembraneModel, MembraneParameters
+from ..membrane import (TABLE_I_AREA_UM2, TABLE_I_TEMPERATURE_K, TABLE_I_VOLUME_UM3, MembraneModel,
+                        MembraneParameters, relax_fire)
 from ..rbc_mesh import load_rbc_mesh
 from ..units import K_B, UnitSystem
 from . import Row, check, register
@@ -34,15 +34,6 @@ PAPER_SEMI_AXES_UM = (4.277, 4.272, 1.442)  # Chien et al., section III.B
 FORCED_FRACTION = 0.05  # of the vertices at each end (Korali RBCStretch protocol)
 PN_TO_SIM = 1e-12 / (K_B * TABLE_I_TEMPERATURE_K / 1e-6)  # 1 pN in k_BT/µm at 300 K
 MILLS_CSV = os.path.join(os.path.dirname(__file__), "..", "data", "mills2004_d1.csv")
-
-
-@dataclasses.dataclass
-class Relaxation:
-    """Result of one FIRE minimisation: positions [n, 3] µm, steps taken, final max force [k_BT/µm]."""
-
-    x: np.ndarray
-    steps: int
-    max_force: float
 
 
 def build_model(device: str, params: MembraneParameters | None = None) -> tuple[MembraneModel, np.ndarray]:
@@ -56,41 +47,6 @@ def build_model(device: str, params: MembraneParameters | None = None) -> tuple[
     model = MembraneModel(mesh, params.to_sim(units, mean_l0), device=device, dtype=wp.float64,
                           area0=TABLE_I_AREA_UM2, volume0=TABLE_I_VOLUME_UM3)
     return model, mesh.vertices.copy()
-
-
-def relax_fire(model: MembraneModel, x: np.ndarray, external: np.ndarray | None, max_steps: int,
-               force_tolerance: float, dt_max: float = 1e-3) -> Relaxation:
-    """Minimise membrane energy minus external work with FIRE (unit masses, standard parameters)."""
-    xa = model.positions_from(x)
-    fa = wp.zeros_like(xa)
-
-    def forces(pos):
-        xa.assign(pos)
-        fa.zero_()
-        model.eval_forces(xa, fa)
-        f = fa.numpy()
-        return f + external if external is not None else f
-
-    x = x.copy()
-    v = np.zeros_like(x)
-    dt, alpha, n_positive = 0.1 * dt_max, 0.1, 0
-    f = forces(x)
-    for step in range(max_steps):
-        max_force = float(np.abs(f).max())
-        if max_force < force_tolerance:
-            return Relaxation(x, step, max_force)
-        if np.sum(f * v) > 0.0:
-            v = (1.0 - alpha) * v + alpha * f * (np.linalg.norm(v) / np.linalg.norm(f))
-            n_positive += 1
-            if n_positive > 5:
-                dt, alpha = min(1.1 * dt, dt_max), 0.99 * alpha
-        else:
-            v[:] = 0.0
-            dt, alpha, n_positive = 0.5 * dt, 0.1, 0
-        v += dt * f
-        x += dt * v
-        f = forces(x)
-    return Relaxation(x, max_steps, float(np.abs(f).max()))
 
 
 def _positive(key: str, value, kind):
