@@ -12,7 +12,8 @@ import os
 import sys
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-KEYS = ("force_pN", "config", "row_shift_um", "match_wall_pressure", "particles", "steps")
+KEYS = ("force_pN", "config", "row_shift_um", "match_wall_pressure", "inner_viscosity_ratio", "shear_rate_per_s",
+        "particles", "steps")
 
 
 def fmt(v):

@@ -41,11 +41,12 @@ VISCOSITY_CALIBRATION = {("lucy", 9.0): 1.42}
 
 
 #: Slope b of the realised shear viscosity against a friction factor s applied to every pair:
-#: η(s)/η = 1 + b (s − 1), less than 1 because part of η (kinetic, conservative) does not scale with
-#: the friction. Fitted through (1, 1) to three CPU quick reverse-Poiseuille runs of cytosol
-#: (``viscosity:inner_ratio``): s = 2, 2.245, 5.98 gave 1.803, 1.906, 4.66 η (fit within −3.7 %,
-#: +0.6 %, +0.2 %). Pairs of cytosol get s = 1 + (C − 1)/b, which realises C η (docs/cells.md).
-INNER_FRICTION_SLOPE = 0.737
+#: η(s)/η(1) = 1 + b (s − 1), less than 1 because part of η (kinetic, conservative) does not scale
+#: with the friction. Fitted through (1, 1) to five CPU quick reverse-Poiseuille runs of cytosol
+#: (``viscosity:inner_ratio``), each over the same box's plain-fluid viscosity (366.97 k_BT τ/µm³):
+#: s = 2, 2.245, 2.367, 5.98, 6.43 gave 1.745, 1.844, 1.966, 4.509, 4.600 (fit residuals within
+#: ±3.6 %, the quick box's scatter). Pairs of cytosol get s = 1 + (C − 1)/b (docs/cells.md).
+INNER_FRICTION_SLOPE = 0.684
 
 
 @dataclasses.dataclass(frozen=True)
