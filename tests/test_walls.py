@@ -194,8 +194,8 @@ def test_adaptive_forces_move_against_slip_and_density_error():
     wp.launch(kw.update_density_forces, rs * b.density_layers,
               inputs=[b, w.layer_volume, w.samples, params.number_density, w.density_gain, counter, 1],
               outputs=[w.wall_density_counts, w.wall_density_force, w.layer_density])
-    wp.launch(kw.update_shear_forces, rs * w.patch_cells, inputs=[b, w.shear_gain, w.velocity_quantum, 2**-24,
-                                                                   counter, 1],
+    wp.launch(kw.update_shear_forces, rs * w.patch_cells, inputs=[b, w.surface_velocity, w.shear_gain,
+                                                                   w.velocity_quantum, 2**-24, counter, 1],
               outputs=[w.wall_bin_sums, w.wall_shear_force])
     shear = w.wall_shear_force.numpy()[: b.inner_layers]
     # target c1 d + c2 d² = 2 d: each inner layer is pushed back by gain × slip
