@@ -125,7 +125,7 @@ class CellsInFluid:
     """Membranes of ``cell_count`` cells coupled to the fluid of a Simulation (module docstring).
 
     Args:
-        mesh: the cell's mesh, placed (``vertices``: positions of all cells, [cell_count n, 3] µm).
+        mesh: the cell's mesh (its stress-free shape and triangles set the rest lengths and areas).
         membrane: ``warpdld.membrane.SimMembraneParameters``.
         fluid_params: ``warpdld.fluid.SDPDParams`` (η, n, cutoff, dt, kT for the coupling).
         box: the simulation box; vertex_offset: particle index of vertex 0; device.
@@ -138,7 +138,7 @@ class CellsInFluid:
         x_old: vec3 [particle_count] positions at the start of the step [µm].
     """
 
-    def __init__(self, mesh: RBCMesh, vertices: np.ndarray, membrane, fluid_params, box, vertex_offset: int,
+    def __init__(self, mesh: RBCMesh, membrane, fluid_params, box, vertex_offset: int,
                  particle_count: int, device, *, cell_count: int = 1, area0_um2: float, volume0_um3: float,
                  coupling: CouplingSettings = CouplingSettings(), membrane_seed: int = 0):
         self.device = wp.get_device(device)
@@ -241,7 +241,7 @@ def add_cells(scene, model, state, meta, device, *, coupling: CouplingSettings =
     new_model.replica_body_force.assign(model.replica_body_force.numpy())
     new_model.replica_body_force_flip.assign(model.replica_body_force_flip.numpy())
     new_state = make_state(x, v, omega, device=device)
-    cells = CellsInFluid(mesh, vertices, sim_membrane, params, box, offset, n, device,
+    cells = CellsInFluid(mesh, sim_membrane, params, box, offset, n, device,
                          area0_um2=c.area_um2, volume0_um3=c.volume_um3, coupling=coupling,
                          membrane_seed=scene.run.seed)
     cells.bounce.label_fluid(new_model.particle_type, new_model.particle_replica, new_state.particle_x)

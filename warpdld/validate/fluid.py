@@ -108,7 +108,7 @@ STEADY_SHEAR_TAU = {False: 15.0, True: 8.0}
 PEAK_SHEAR_RATE = 0.693362
 
 
-@functools.lru_cache(maxsize=2)
+@functools.lru_cache(maxsize=4)
 def _reverse_poiseuille(device: str, quick: bool, u_max: float = 0.0, relax_tau: float = 0.0,
                         width_cells: int = 0, inner_ratio: float = 0.0):
     """Reverse Poiseuille flow (force +f for y < Ly/2, −f above), started from rest and sheared for
@@ -195,7 +195,9 @@ def viscosity(device: str, quick: bool, u_max: float = 0.0, relax_tau: float = 0
     profile (default: ``PEAK_SHEAR_RATE`` × L_y/8, 2.0 full, 0.66 quick), ``relax_tau`` [τ] the least
     time sheared before sampling (default ``STEADY_SHEAR_TAU``; at least 6 slowest-mode times),
     ``width_cells`` the box's lattice cells along x and z (0: 6 quick, 12 full), ``inner_ratio`` C:
-    the fluid is all cytosol with the viscosity contrast C (expected C η; 0: plain fluid)."""
+    the fluid is all cytosol with the viscosity contrast C; the row is then the contrast realised,
+    η_cytosol over the plain fluid's η measured in the same box by the same method (so the box's own
+    bias cancels), against C (0: the plain fluid's η against the input)."""
     if not u_max >= 0.0:
         raise InputError("--u-max", u_max, "a speed >= 0 µm/τ (0: the default)")
     if not relax_tau >= 0.0:
@@ -205,6 +207,11 @@ def viscosity(device: str, quick: bool, u_max: float = 0.0, relax_tau: float = 0
     if not (inner_ratio == 0.0 or 0.1 <= inner_ratio <= 20.0):
         raise InputError("--inner-ratio", inner_ratio, "0 (plain fluid) or a viscosity contrast 0.1 to 20")
     r = _reverse_poiseuille(device, quick, float(u_max), float(relax_tau), int(width_cells), float(inner_ratio))
+    if inner_ratio:
+        plain = _reverse_poiseuille(device, quick, float(u_max), float(relax_tau), int(width_cells), 0.0)
+        return [check("viscosity", "viscosity_contrast", r["eta"] / plain["eta"], float(inner_ratio), "",
+                      0.05 if quick else 0.03, relative=True, cytosol_eta=r["eta"], plain_eta=plain["eta"],
+                      input_eta=plain["params"].eta, **r["info"])]
     return [check("viscosity", "shear_viscosity", r["eta"], r["expected_eta"], "k_BT τ/µm³",
                   0.05 if quick else 0.03, relative=True, **r["info"])]
 
