@@ -1,0 +1,73 @@
+"""Steps per second of a scene's full time step (walls, drive, cells included), as the run job takes it.
+
+Usage:
+    python3 tools/bench_scene.py scenes/dld_rbc.toml scenes/dld_flow.toml --device cuda:0 --steps 4000
+    python3 tools/bench_scene.py scenes/dld_rbc.toml --device cpu --steps 20 --warmup 5
+
+Per scene: build, run ``--warmup`` steps (at least the 400 uncaptured ones on CUDA, so the timed
+steps are captured blocks), then time ``--steps`` steps of ``Simulation.run`` with a device sync at
+both ends. Prints one JSON line per scene (steps/s, particle-steps/s, particles, membrane vertices,
+uncaptured and replayed blocks during the timed steps) and a Markdown table with card, date and
+command, for docs/benchmarks.md. Compare scenes or versions only within one call (same card).
+"""
+import argparse
+import datetime
+import json
+import platform
+import sys
+import time
+
+import warp as wp
+
+
+def bench(path: str, device: str, steps: int, warmup: int, overrides) -> dict:
+    from warpdld.builder import build
+    from warpdld.scene import load_scene
+    from warpdld.simulation import Simulation
+
+    scene = load_scene(path, overrides)
+    model, state, walls, meta = build(scene, device)
+    sim = Simulation(model, state, meta["params"], device=device, seed=scene.run.seed, cells=meta["cells"])
+    sim.walls = walls
+    sim.run(max(warmup, sim.graph_warmup_steps if sim.graph_steps else 0))
+    wp.synchronize_device(device)
+    uncaptured, replayed = sim.uncaptured_blocks, sim.replayed_blocks
+    t0 = time.perf_counter()
+    sim.run(steps)
+    wp.synchronize_device(device)
+    seconds = time.perf_counter() - t0
+    cells = meta["cells"]
+    return {"scene": path, "device": device, "device_name": wp.get_device(device).name, "steps": steps,
+            "seconds": seconds, "steps_per_s": steps / seconds,
+            "particle_steps_per_s": steps * model.particle_count / seconds, "particles": model.particle_count,
+            "membrane_vertices": cells.membrane.vertex_count if cells is not None else 0,
+            "uncaptured_blocks": sim.uncaptured_blocks - uncaptured, "replayed_blocks": sim.replayed_blocks - replayed}
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("scenes", nargs="+")
+    ap.add_argument("--device", default="cuda:0")
+    ap.add_argument("--steps", type=int, default=4000)
+    ap.add_argument("--warmup", type=int, default=400)
+    ap.add_argument("-o", dest="overrides", action="append", default=[])
+    args = ap.parse_args(argv)
+    if args.steps <= 0:
+        print(f"bench_scene: --steps: got {args.steps}, expected > 0", file=sys.stderr)
+        return 2
+    wp.config.quiet = True
+    rows = [bench(p, args.device, args.steps, args.warmup, args.overrides) for p in args.scenes]
+    for r in rows:
+        print(json.dumps(r))
+    print(f"{datetime.date.today()}  {rows[0]['device_name']}  warp {wp.config.version}  python "
+          f"{platform.python_version()}  command: python3 {' '.join(sys.argv)}")
+    print("| scene | particles | membrane vertices | steps/s | particle-steps/s | uncaptured / replayed blocks |")
+    print("|---|---|---|---|---|---|")
+    for r in rows:
+        print(f"| {r['scene']} | {r['particles']} | {r['membrane_vertices']} | {r['steps_per_s']:.4g} | "
+              f"{r['particle_steps_per_s']:.4g} | {r['uncaptured_blocks']} / {r['replayed_blocks']} |")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
