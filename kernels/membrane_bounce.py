@@ -255,6 +255,15 @@ def earliest_crossing(
     return best_s, best_t, best_w, best_sigma
 
 
+@wp.func
+def cell_vertex_mean(x: wp.array(dtype=wp.vec3), vertex_offset: int, first: int, last: int) -> wp.vec3:
+    """Mean [µm] of the (unwrapped) positions of membrane vertices first .. last − 1."""
+    centre = wp.vec3(0.0)
+    for m in range(first, last):
+        centre = centre + x[vertex_offset + m]
+    return centre / float(last - first)
+
+
 @wp.kernel
 def measure_cells(
     x_old: wp.array(dtype=wp.vec3),
@@ -272,10 +281,7 @@ def measure_cells(
     c = wp.tid()
     first = cell_vertex_offsets[c]
     last = cell_vertex_offsets[c + 1]
-    centre = wp.vec3(0.0)
-    for m in range(first, last):
-        centre = centre + x_old[vertex_offset + m]
-    centre = centre / float(last - first)
+    centre = cell_vertex_mean(x_old, vertex_offset, first, last)
     radius = float(0.0)
     displacement = float(0.0)
     for m in range(first, last):
@@ -436,12 +442,7 @@ def find_cell_images(
     """Per cell: the lattice image k that brings its vertex mean into the box (``cell_shift``; zero
     while it is inside), added to the running ``cell_lattice_offset`` (unwrapped = x + T(offset))."""
     c = wp.tid()
-    first = cell_vertex_offsets[c]
-    last = cell_vertex_offsets[c + 1]
-    centre = wp.vec3(0.0)
-    for m in range(first, last):
-        centre = centre + x[vertex_offset + m]
-    k = image_index(centre / float(last - first), box)
+    k = image_index(cell_vertex_mean(x, vertex_offset, cell_vertex_offsets[c], cell_vertex_offsets[c + 1]), box)
     cell_shift[c] = k
     cell_lattice_offset[c] = cell_lattice_offset[c] + k
 

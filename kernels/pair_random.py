@@ -60,6 +60,16 @@ def pair_normals(key: wp.uint32, id_i: int, id_j: int) -> wp.vec3:
     return wp.vec3(r1 * wp.cos(t1), r1 * wp.sin(t1), r2 * wp.cos(2.0 * wp.pi * u4))
 
 
+@wp.func
+def signed_pair_normals(key: wp.uint32, id_i: int, id_j: int) -> wp.vec3:
+    """pair_normals times the pair sign σ_ij (+1 if id_i < id_j, else −1): seen from j it is the
+    negative of what i sees, so a force built on it is antisymmetric, F_ji = −F_ij."""
+    xi = pair_normals(key, id_i, id_j)
+    if id_i > id_j:
+        xi = -xi
+    return xi
+
+
 @wp.kernel
 def draw_pair_normals(seed: wp.uint32, step: int, id_i: wp.array(dtype=wp.int32),
                       id_j: wp.array(dtype=wp.int32),

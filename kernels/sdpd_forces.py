@@ -31,7 +31,7 @@ import warp as wp
 
 from .membrane_coupling import CouplingCoefficients, coupling_force
 from .neighbours import Box, box_displacement
-from .pair_random import pair_normals, step_key
+from .pair_random import signed_pair_normals, step_key
 from .particle_types import is_fluid
 from .sdpd_smoothing import smoothing_f
 
@@ -52,6 +52,19 @@ class SDPDCoefficients:
     inner_noise_scale: float  # √s
     inner_coupling_scale: float  # C: the cytosol's coupling to the membrane (purely dissipative)
     inner_coupling_noise_scale: float  # √C
+
+
+@wp.func
+def fluid_membrane_force(key: wp.uint32, id_i: int, id_j: int, rij: wp.vec3, vij: wp.vec3, cytosol: bool,
+                         coeff: SDPDCoefficients, coupling: CouplingCoefficients) -> wp.vec3:
+    """Coupling force [k_BT/µm] on i of a fluid–membrane pair (either side); ``cytosol``: the fluid
+    particle is cytosol, whose side of the membrane has the inner viscosity (C γ, √C noise)."""
+    friction = float(1.0)
+    noise = float(1.0)
+    if cytosol:
+        friction = coeff.inner_coupling_scale
+        noise = coeff.inner_coupling_noise_scale
+    return coupling_force(rij, vij, signed_pair_normals(key, id_i, id_j), coupling, friction, noise)
 
 
 @wp.kernel
@@ -86,16 +99,8 @@ def eval_sdpd_forces(
             j = index[k, i]
             if j >= membrane_first or not is_fluid(particle_type[j]):
                 continue
-            id_j = particle_id[j]
-            xi_ij = pair_normals(key, id_i, id_j)
-            if id_i > id_j:
-                xi_ij = -xi_ij
-            friction = float(1.0)
-            noise = float(1.0)
-            if pressure_terms[j][1] < 0.0:  # cytosol: the inner side has the inner viscosity
-                friction = coeff.inner_coupling_scale
-                noise = coeff.inner_coupling_noise_scale
-            fm += coupling_force(box_displacement(xi - x[j], box), vi - v[j], xi_ij, coupling, friction, noise)
+            fm += fluid_membrane_force(key, id_i, particle_id[j], box_displacement(xi - x[j], box), vi - v[j],
+                                       pressure_terms[j][1] < 0.0, coeff, coupling)
         f[i] = fm
         torque[i] = wp.vec3()
         return
@@ -110,16 +115,7 @@ def eval_sdpd_forces(
         j = index[k, i]
         rij = box_displacement(xi - x[j], box)
         if j >= membrane_first:
-            id_j = particle_id[j]
-            xi_ij = pair_normals(key, id_i, id_j)
-            if id_i > id_j:
-                xi_ij = -xi_ij
-            friction = float(1.0)
-            noise = float(1.0)
-            if inner_i:
-                friction = coeff.inner_coupling_scale
-                noise = coeff.inner_coupling_noise_scale
-            fi += coupling_force(rij, vi - v[j], xi_ij, coupling, friction, noise)
+            fi += fluid_membrane_force(key, id_i, particle_id[j], rij, vi - v[j], inner_i, coeff, coupling)
             continue
         r2 = wp.length_sq(rij)
         if r2 >= h2:
@@ -137,10 +133,7 @@ def eval_sdpd_forces(
             friction = coeff.inner_scale
             noise = coeff.inner_noise_scale
         f_diss = -(friction * coeff.friction_a * w) * u - (friction * coeff.friction_b * w * wp.dot(e, vij)) * e
-        id_j = particle_id[j]
-        xi_ij = pair_normals(key, id_i, id_j)
-        if id_i > id_j:
-            xi_ij = -xi_ij
+        xi_ij = signed_pair_normals(key, id_i, particle_id[j])
         f_rand = (noise * wp.sqrt(w)) * (coeff.noise_a * xi_ij + ((coeff.noise_ab - coeff.noise_a) * wp.dot(e, xi_ij)) * e)
         fi += ((pti[0] + ptj[0]) * fw) * rij + f_diss + f_rand
         ti += wp.cross(rij, f_diss + f_rand)
