@@ -32,7 +32,7 @@ from .kernels.membrane_coupling import friction_for_no_slip, make_coefficients
 from .kernels.particle_types import FLUID_INNER, FLUID_OUTER, MEMBRANE
 from .membrane import MembraneModel, MembraneParameters, relax_fire
 from .model import make_model, make_state
-from .rbc_mesh import RBCMesh, load_rbc_mesh, validate_mesh
+from .rbc_mesh import RBCMesh, load_rbc_mesh, mean_bond_length0, validate_mesh
 
 
 @dataclasses.dataclass(frozen=True)
@@ -90,10 +90,7 @@ def relaxed_shape(vertices: np.ndarray, mesh: RBCMesh, physical: MembraneParamet
     only through their ratios, which the Ca rule keeps, so it is relaxed at Table I's µ, where the
     force tolerance is calibrated."""
     at_table_i = physical.with_shear_modulus(MembraneParameters().shear_modulus)
-    tri = mesh.triangles
-    edges = np.unique(np.sort(np.concatenate([tri[:, [0, 1]], tri[:, [1, 2]], tri[:, [2, 0]]]), axis=1), axis=0)
-    mean_l0 = float(np.linalg.norm(mesh.stress_free[edges[:, 0]] - mesh.stress_free[edges[:, 1]], axis=1).mean())
-    model = MembraneModel(mesh, at_table_i.to_sim(units, mean_l0, area_um2=area_um2), device="cpu",
+    model = MembraneModel(mesh, at_table_i.to_sim(units, mean_bond_length0(mesh), area_um2=area_um2), device="cpu",
                           dtype=wp.float64, area0=area_um2, volume0=volume_um3)
     result = relax_fire(model, vertices, None, RELAX_MAX_STEPS, RELAX_FORCE_TOLERANCE)
     if result.max_force >= RELAX_FORCE_TOLERANCE:
@@ -222,10 +219,7 @@ def add_cells(scene, model, state, meta, device, *, coupling: CouplingSettings =
     relax = lambda x, scaled: relaxed_shape(x, scaled, physical, units, c.area_um2, c.volume_um3)  # noqa: E731
     vertices, stress_free = place_cell(mesh, c.area_um2, c.center_um, c.orientation_deg, relax=relax)
     mesh = RBCMesh(vertices=vertices, stress_free=stress_free, triangles=mesh.triangles)
-    edges = np.unique(np.sort(np.concatenate([mesh.triangles[:, [0, 1]], mesh.triangles[:, [1, 2]],
-                                              mesh.triangles[:, [2, 0]]]), axis=1), axis=0)
-    mean_l0 = float(np.linalg.norm(stress_free[edges[:, 0]] - stress_free[edges[:, 1]], axis=1).mean())
-    sim_membrane = physical.to_sim(units, mean_l0, area_um2=c.area_um2)
+    sim_membrane = physical.to_sim(units, mean_bond_length0(mesh), area_um2=c.area_um2)
 
     types = model.particle_type.numpy()
     offset, nv = len(types), len(vertices)

@@ -143,8 +143,9 @@ def _device_arrays(obj) -> dict:
     return {k: v.numpy().copy() for k, v in device_arrays(obj).items()}
 
 
-def _stats_row(sim, units, params) -> dict:
-    """Scalars of one report (host copies of the moving particles)."""
+def _stats_row(sim, units, params, cell_vertices=None) -> dict:
+    """Scalars of one report (host copies of the moving particles); ``cell_vertices`` [n, 3] µm: the
+    cell's unwrapped vertices of this report (with a cell)."""
     types = sim.model.particle_type.numpy()
     moving = types != WALL
     v = sim.state.particle_v.numpy()[moving].astype(np.float64)
@@ -162,7 +163,7 @@ def _stats_row(sim, units, params) -> dict:
                    inside_solids=w["inside_now"], lateral_force_pN=w["lateral_force"][0] * units.force_N * 1e12)
     if sim.cells is not None:
         c = sim.cells.report(sim)
-        centre = sim.cells.unwrapped_vertices(sim)[0].mean(axis=0)
+        centre = cell_vertices.mean(axis=0)
         row.update(cell_x_um=centre[0], cell_y_um=centre[1], cell_z_um=centre[2], bounces=c["bounces"],
                    bounce_fallbacks=c["bounce_fallbacks"], cell_area_deviation=c["area_deviation"],
                    cell_volume_deviation=c["volume_deviation"])
@@ -261,12 +262,13 @@ def run_scene(scene, out_dir: str, device: str, resume: bool) -> int:
             sim.run(nxt - s)
             s = sim.step_count
             if s % interval == 0 or s == total:
-                row = _stats_row(sim, units, params) if "stats" in scene.output.fields else None
+                cell_vertices = cells.unwrapped_vertices(sim)[0] if cells is not None else None
+                row = _stats_row(sim, units, params, cell_vertices) if "stats" in scene.output.fields else None
                 if row is not None:
                     writer.append("stats", s, **{k: np.float64(v) for k, v in row.items()})
                 if cells is not None and "cell" in scene.output.fields:
                     writer.append("fields/cell", s, units={"vertices_um": "µm"},
-                                  vertices_um=cells.unwrapped_vertices(sim)[0].astype(np.float32))
+                                  vertices_um=cell_vertices.astype(np.float32))
                 if "particles" in scene.output.fields:
                     x, = sim.particle_arrays_in_id_order("particle_x")
                     moving = np.sort(sim.model.particle_id.numpy()[sim.model.particle_type.numpy() != WALL])

@@ -71,6 +71,14 @@ class MeshTopology:
         return len(self.vertex_edge_offsets) - 1
 
 
+def mean_bond_length0(mesh: RBCMesh) -> float:
+    """Mean stress-free bond length l0 [µm] over the mesh's edges (it sets the WLC spring constant
+    through the linear analysis, ``membrane.wlc_spring_constant``)."""
+    tri, sf = mesh.triangles, mesh.stress_free
+    edges = np.unique(np.sort(np.concatenate([tri[:, [0, 1]], tri[:, [1, 2]], tri[:, [2, 0]]]), axis=1), axis=0)
+    return float(np.linalg.norm(sf[edges[:, 0]] - sf[edges[:, 1]], axis=1).mean())
+
+
 def load_rbc_mesh(path: str = _DATA_FILE) -> RBCMesh:
     """The shipped 1000-vertex cell (or a file with the same arrays), validated."""
     with np.load(path) as data:

@@ -26,7 +26,7 @@ from ..analysis.cell_shape import measure_cell_shape
 from ..errors import InputError
 from ..membrane import (TABLE_I_AREA_UM2, TABLE_I_TEMPERATURE_K, TABLE_I_VOLUME_UM3, MembraneModel,
                         MembraneParameters, relax_fire)
-from ..rbc_mesh import load_rbc_mesh
+from ..rbc_mesh import load_rbc_mesh, mean_bond_length0
 from ..units import K_B, UnitSystem
 from . import Row, check, register
 
@@ -41,10 +41,7 @@ def build_model(device: str, params: MembraneParameters | None = None) -> tuple[
     mesh = load_rbc_mesh()
     params = params or MembraneParameters()
     units = UnitSystem(1e-6, K_B * TABLE_I_TEMPERATURE_K, 1.0)  # no dynamics here: time unit unused
-    sf, tri = mesh.stress_free, mesh.triangles
-    edges = np.unique(np.sort(np.concatenate([tri[:, [0, 1]], tri[:, [1, 2]], tri[:, [2, 0]]]), axis=1), axis=0)
-    mean_l0 = float(np.linalg.norm(sf[edges[:, 0]] - sf[edges[:, 1]], axis=1).mean())
-    model = MembraneModel(mesh, params.to_sim(units, mean_l0), device=device, dtype=wp.float64,
+    model = MembraneModel(mesh, params.to_sim(units, mean_bond_length0(mesh)), device=device, dtype=wp.float64,
                           area0=TABLE_I_AREA_UM2, volume0=TABLE_I_VOLUME_UM3)
     return model, mesh.vertices.copy()
 

@@ -157,6 +157,24 @@ def _poiseuille_fit(f: GridField, h: float, force: float, number_density: float)
     return number_density * force / (2.0 * a), a * h * h / 4.0 + slip, slip
 
 
+def _channel_schedule(scene, lengths, quick: bool, steps: int):
+    """(develop, average, grids) of a plate-channel case: develop the flow (10 τ₁, τ₁ = h²ρ/(π²η) the
+    slowest mode) and the fresh packing's aging to its steady viscosity (~5 τ, fluid.py), then average
+    150 τ₁ (quick) or 60 τ₁; ``steps`` > 0: that total, 1/7 developing. The grid is the z profile in
+    0.25 µm bins."""
+    from ..builder import fluid_parameters
+
+    params = fluid_parameters(scene)[0]
+    h = lengths[2]
+    tau1 = h * h * params.mass * params.number_density / (math.pi**2 * params.eta) / params.dt
+    develop, average = int(max(10 * tau1, AGING_TAU / params.dt)), int((150 if quick else 60) * tau1)
+    if steps:
+        develop, average = steps // 7, steps - steps // 7
+    bin_z = 0.25
+    grid = {"profile": ((0.0, 0.0, 0.0), (lengths[0], lengths[1], bin_z), (1, 1, int(round(h / bin_z))))}
+    return develop, average, grid
+
+
 @register("poiseuille")
 def case_poiseuille(device: str, quick: bool, seed: int = 1, h5: str = "", number_density: float = 0.0,
                     cutoff: float = 0.0, length: float = 0.0, shear_gain: float = -1.0, steps: int = 0,
@@ -177,21 +195,12 @@ def case_poiseuille(device: str, quick: bool, seed: int = 1, h5: str = "", numbe
     scene = _scene({"kind": "plates", "box_um": list(lengths)},
                    {"number_density_per_um3": n, "cutoff_um": cutoff},
                    {"target_umax_um_s": 1000.0, "zero_lateral_flux": False}, seed)
-    from ..builder import fluid_parameters
-
-    params = fluid_parameters(scene)[0]
+    develop, average, grid = _channel_schedule(scene, lengths, quick, steps)
     h = lengths[2]
-    tau1 = h * h * params.mass * n / (math.pi**2 * params.eta) / params.dt
-    # develop: the flow (10 τ₁) and the fresh packing's aging to its steady viscosity (~5 τ, fluid.py)
-    develop, average = int(max(10 * tau1, AGING_TAU / params.dt)), int((150 if quick else 60) * tau1)
-    if steps:
-        develop, average = steps // 7, steps - steps // 7
     settings = _settings(scene, shear_gain=_option(float(shear_gain), -1.0),
                          match_wall_pressure=_switch("--match-wall-pressure", match_wall_pressure),
                          density_gain=_option(float(density_gain), 0.0),
                          density_layers=_option(int(density_layers), 0))
-    bin_z = 0.25
-    grid = {"profile": ((0.0, 0.0, 0.0), (lengths[0], lengths[1], bin_z), (1, 1, int(round(h / bin_z))))}
     sim, walls, meta, samplers, blocks, seconds = _run(scene, device, develop, average, grid, initial_flow=False,
                                                        settings=settings)
     p, geometry = meta["params"], meta["geometry"]
@@ -260,16 +269,8 @@ def case_couette(device: str, quick: bool, seed: int = 1, h5: str = "", shear_ra
     tol_rate, tol_slip, tol_profile = (0.10, 0.05, 0.10) if quick else (0.05, 0.02, 0.05)
     scene = _scene({"kind": "plates", "box_um": list(lengths)}, {},
                    {"drive": "shear", "shear_rate_per_s": float(shear_rate), "zero_lateral_flux": False}, seed)
-    from ..builder import fluid_parameters
-
-    params = fluid_parameters(scene)[0]
+    develop, average, grid = _channel_schedule(scene, lengths, quick, steps)
     h = lengths[2]
-    tau1 = h * h * params.mass * params.number_density / (math.pi**2 * params.eta) / params.dt
-    develop, average = int(max(10 * tau1, AGING_TAU / params.dt)), int((150 if quick else 60) * tau1)
-    if steps:
-        develop, average = steps // 7, steps - steps // 7
-    bin_z = 0.25
-    grid = {"profile": ((0.0, 0.0, 0.0), (lengths[0], lengths[1], bin_z), (1, 1, int(round(h / bin_z))))}
     sim, walls, meta, samplers, blocks, seconds = _run(scene, device, develop, average, grid, initial_flow=False)
     p, speed = meta["params"], meta["plate_speed"]
 
