@@ -12,7 +12,7 @@ vertices are not wrapped: each cell stays contiguous for its mesh forces and the
 """
 import warp as wp
 
-from .neighbours import Box, wrap_position
+from .neighbours import Box, replica_box, wrap_position
 from .particle_types import MEMBRANE, WALL, is_fluid
 
 
@@ -56,7 +56,7 @@ def integrate_first_half(
     if particle_type[i] == MEMBRANE:
         x[i] = xi + dt * vi
     else:
-        x[i] = wrap_position(xi + dt * vi, box)
+        x[i] = wrap_position(xi + dt * vi, replica_box(box, particle_replica[i]))
 
 
 @wp.kernel

@@ -59,7 +59,7 @@ cells concatenated, cells contiguous) is particle ``vertex_offset + m`` of the p
 import numpy as np
 import warp as wp
 
-from .neighbours import Box, box_displacement, image_range, wrap_position
+from .neighbours import Box, box_displacement, image_range, replica_box, wrap_position
 from .membrane_cells import CELL_BLOCK, measure_cells
 from .particle_types import FLUID_INNER, FLUID_OUTER, is_fluid
 from .walls import fixed_point
@@ -312,7 +312,7 @@ def bounce_off_membranes(
     vertex_tri_offsets: wp.array(dtype=wp.int32),
     vertex_tris: wp.array(dtype=wp.int32),
     vertex_cell: wp.array(dtype=wp.int32),
-    cell_vertex_offsets: wp.array(dtype=wp.int32),
+    replica_cells: wp.array(dtype=wp.int32),
     vertex_offset: int,
     cell_centre: wp.array(dtype=wp.vec3),
     cell_extent: wp.array(dtype=wp.vec3),
@@ -335,17 +335,22 @@ def bounce_off_membranes(
     if not is_fluid(kind):
         return
     xo = x_old[i]
-    path = box_displacement(x[i] - xo, box)
     replica = particle_replica[i]
+    box = replica_box(box, replica)
+    path = box_displacement(x[i] - xo, box)
     path_length = wp.length(path)
     near = bool(False)
     longest = float(0.0)
-    for c in range(cell_centre.shape[0]):
-        if particle_replica[vertex_offset + cell_vertex_offsets[c]] == replica:
-            e = cell_extent[c]
-            if wp.length(box_displacement(xo - cell_centre[c], box)) < e[0] + path_length + QUERY_MARGIN:
-                near = True
-                longest = wp.max(longest, e[2] + 3.0 * e[1])
+    first_cell = int(0)
+    end_cell = int(0)  # the cells of this particle's replica (none if it has none)
+    if replica + 1 < replica_cells.shape[0]:
+        first_cell = replica_cells[replica]
+        end_cell = replica_cells[replica + 1]
+    for c in range(first_cell, end_cell):
+        e = cell_extent[c]
+        if wp.length(box_displacement(xo - cell_centre[c], box)) < e[0] + path_length + QUERY_MARGIN:
+            near = True
+            longest = wp.max(longest, e[2] + 3.0 * e[1])
     if not near:
         return
     vertex_count = vertex_cell.shape[0]
@@ -428,6 +433,7 @@ def shift_cells(
     vertex_cell: wp.array(dtype=wp.int32),
     cell_vertex_offsets: wp.array(dtype=wp.int32),
     cell_shift: wp.array(dtype=wp.vec3i),
+    cell_replica: wp.array(dtype=wp.int32),
     box: Box,
     # outputs
     x: wp.array(dtype=wp.vec3),
@@ -440,7 +446,7 @@ def shift_cells(
     c = vertex_cell[m]
     k = cell_shift[c]
     if k[0] != 0 or k[1] != 0 or k[2] != 0:
-        x[vertex_offset + m] = x[vertex_offset + m] - lattice_vector(k, box)
+        x[vertex_offset + m] = x[vertex_offset + m] - lattice_vector(k, replica_box(box, cell_replica[c]))
         if m == cell_vertex_offsets[c]:
             cell_lattice_offset[c] = cell_lattice_offset[c] + k
 
@@ -451,13 +457,15 @@ def wrap_cells(
     vertex_offset: int,
     vertex_cell: wp.array(dtype=wp.int32),
     cell_shift: wp.array(dtype=wp.vec3i),
+    cell_replica: wp.array(dtype=wp.int32),
     box: Box,
     # outputs
     points: wp.array(dtype=wp.vec3),
 ):
     """Labelling-mesh point of vertex m: X - T(n_c) [µm], its cell brought into the box as a whole."""
     m = wp.tid()
-    points[m] = x[vertex_offset + m] - lattice_vector(cell_shift[vertex_cell[m]], box)
+    c = vertex_cell[m]
+    points[m] = x[vertex_offset + m] - lattice_vector(cell_shift[c], replica_box(box, cell_replica[c]))
 
 
 @wp.kernel
@@ -485,6 +493,7 @@ def mark_fluid_inside(
     i = wp.tid()
     if not is_fluid(particle_type[i]) or particle_replica[i] != replica:
         return
+    box = replica_box(box, replica)
     xi = x[i]
     reach = cell_radius + QUERY_MARGIN
     ax = image_range(xi[0], reach, box.lengths[0], box.periodic[0])
@@ -516,6 +525,8 @@ class MembraneBounce:
         vertex_offset: particle index of membrane vertex 0.
         box: the simulation :class:`~neighbours.Box`.
         impulse_quantum: fixed-point quantum of the vertex impulse sums [k_BT τ/µm].
+        cell_replica: replica of each cell, [cell_count] int, non-decreasing (default: all 0); a
+            fluid particle meets the cells of its replica only, in that replica's box.
 
     Attributes:
         counters: int64 [3]: bounces, fallbacks, particles whose candidate radius exceeded the list
@@ -528,7 +539,7 @@ class MembraneBounce:
     """
 
     def __init__(self, tri_vertices, vertex_cell, vertex_offset: int, box: Box, device="cpu",
-                 impulse_quantum: float = IMPULSE_QUANTUM):
+                 impulse_quantum: float = IMPULSE_QUANTUM, cell_replica=None):
         self.device = wp.get_device(device)
         tri = np.asarray(tri_vertices.numpy() if isinstance(tri_vertices, wp.array) else tri_vertices)
         cell = np.asarray(vertex_cell.numpy() if isinstance(vertex_cell, wp.array) else vertex_cell)
@@ -548,6 +559,11 @@ class MembraneBounce:
         self.vertex_cell = arr(cell.astype(np.int32))
         self.cell_vertex_offsets = arr(self._cell_first.astype(np.int32))
         self.cell_tri_offsets = arr(tri_first.astype(np.int32))
+        cell_rep = np.zeros(self.cell_count, np.int32) if cell_replica is None else np.asarray(cell_replica, np.int32)
+        if cell_rep.shape != (self.cell_count,) or np.any(np.diff(cell_rep) < 0) or cell_rep.min() < 0:
+            raise ValueError("cell_replica must give each cell's replica, non-decreasing from >= 0")
+        self.cell_replica = arr(cell_rep)
+        self.replica_cells = arr(np.searchsorted(cell_rep, np.arange(cell_rep.max() + 2)).astype(np.int32))
         self.vertex_tris = arr((order // 3).astype(np.int32))
         self.vertex_tri_offsets = arr(np.concatenate(
             [[0], np.cumsum(np.bincount(self._tri.ravel(), minlength=self.vertex_count))]).astype(np.int32))
@@ -565,7 +581,7 @@ class MembraneBounce:
         if given, e.g. the MembraneModel's, else this object's), centre, extent and image shift."""
         wp.launch_tiled(measure_cells, dim=[self.cell_count],
                         inputs=[x_old, x, self.vertex_offset, self.cell_vertex_offsets, self.tri_vertices,
-                                self.cell_tri_offsets, self.box],
+                                self.cell_tri_offsets, self.cell_replica, self.box],
                         outputs=[self.cell_area if cell_area is None else cell_area,
                                  self.cell_volume if cell_volume is None else cell_volume,
                                  self.cell_centre, self.cell_extent, self.cell_shift],
@@ -589,7 +605,7 @@ class MembraneBounce:
         wp.launch(bounce_off_membranes, len(particle_type),
                   inputs=[particle_type, particle_replica, particle_mass, x_old, neighbours.index, neighbours.count,
                           float(neighbours.cutoff), self.tri_vertices, self.vertex_tri_offsets, self.vertex_tris,
-                          self.vertex_cell, self.cell_vertex_offsets, self.vertex_offset, self.cell_centre,
+                          self.vertex_cell, self.replica_cells, self.vertex_offset, self.cell_centre,
                           self.cell_extent, self.box, float(dt), self.impulse_quantum],
                   outputs=[x, v, self.vertex_impulse_fixed, self.counters], device=self.device)
         wp.launch(apply_vertex_impulses, self.vertex_count,
@@ -604,7 +620,8 @@ class MembraneBounce:
         if not measured:
             self.measure(x, x)
         wp.launch(shift_cells, self.vertex_count,
-                  inputs=[self.vertex_offset, self.vertex_cell, self.cell_vertex_offsets, self.cell_shift, self.box],
+                  inputs=[self.vertex_offset, self.vertex_cell, self.cell_vertex_offsets, self.cell_shift,
+                          self.cell_replica, self.box],
                   outputs=[x, self.cell_lattice_offset], device=self.device)
 
     def label_fluid(self, particle_type: wp.array, particle_replica: wp.array, x: wp.array):
@@ -613,7 +630,7 @@ class MembraneBounce:
         points = wp.zeros(self.vertex_count, dtype=wp.vec3, device=self.device)
         self.measure(x, x)
         wp.launch(wrap_cells, self.vertex_count,
-                  inputs=[x, self.vertex_offset, self.vertex_cell, self.cell_shift, self.box],
+                  inputs=[x, self.vertex_offset, self.vertex_cell, self.cell_shift, self.cell_replica, self.box],
                   outputs=[points], device=self.device)
         radius = float(self.cell_extent.numpy()[:, 0].max())
         wp.launch(mark_fluid_outer, len(particle_type), inputs=[particle_type], device=self.device)

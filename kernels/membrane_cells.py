@@ -17,7 +17,7 @@ from typing import Any
 
 import warp as wp
 
-from .neighbours import Box
+from .neighbours import Box, replica_box
 
 #: Threads per cell on CUDA (the CPU runs one).
 CELL_BLOCK = 256
@@ -46,6 +46,7 @@ def measure_cells(
     cell_vertex_offsets: wp.array(dtype=wp.int32),
     tri_vertices: wp.array2d(dtype=wp.int32),
     cell_tri_offsets: wp.array(dtype=wp.int32),
+    cell_replica: wp.array(dtype=wp.int32),
     box: Box,
     # outputs
     cell_area: wp.array(dtype=Any),
@@ -97,4 +98,4 @@ def measure_cells(
         cell_centre[c] = centre32
         cell_extent[c] = wp.vec3(float(wp.tile_extract(radius_max, 0)), float(wp.tile_extract(displacement_max, 0)),
                                  float(wp.tile_extract(edge_max, 0)))
-        cell_shift[c] = image_index(centre32, box)
+        cell_shift[c] = image_index(centre32, replica_box(box, cell_replica[c]))

@@ -91,13 +91,14 @@ def eval_membrane_forces(
     cell_volume0: wp.array(dtype=Any),
     conservative_scale: Any,
     noise_scale: Any,
-    seed: int,
+    cell_noise: wp.array2d(dtype=wp.int32),
     step_counter: wp.array(dtype=wp.int32),
     # outputs
     particle_f: wp.array(dtype=Any),
 ):
     """particle_f[vertex_offset + tid] += conservative_scale × (conservative terms) + membrane
-    viscosity (if TERM_VISCOSITY; noise sqrt(2 k_BT/dt) = ``noise_scale``, of step step_counter[0])."""
+    viscosity (if TERM_VISCOSITY; noise sqrt(2 k_BT/dt) = ``noise_scale``, of step step_counter[0],
+    cell c's bond noise keyed by ``cell_noise[c]`` = (seed, bond key offset))."""
     v = wp.tid()
     force = conservative_scale * conservative_vertex_force(
         particle_x, vertex_offset, v, terms, edge_vertices, edge_wings, edge_length0, tri_vertices, tri_area0,
@@ -107,7 +108,8 @@ def eval_membrane_forces(
         c = vertex_cell[v]
         force = force + viscous_vertex_force(particle_x, particle_v, vertex_offset, v, edge_vertices,
                                              vertex_edge_offsets, vertex_edges, cell_moduli[c, GAMMA_T],
-                                             cell_moduli[c, GAMMA_C], noise_scale, seed, step_counter[0])
+                                             cell_moduli[c, GAMMA_C], noise_scale, cell_noise[c, 0],
+                                             step_counter[0], cell_noise[c, 1])
     particle_f[vertex_offset + v] = particle_f[vertex_offset + v] + force
 
 

@@ -53,8 +53,11 @@ def viscous_vertex_force(
     noise_scale: Any,
     seed: int,
     step: int,
+    edge_key_offset: int,
 ):
-    """Dissipative and random bond forces on membrane vertex v [force], the noise of step ``step``."""
+    """Dissipative and random bond forces on membrane vertex v [force], the noise of step ``step``
+    keyed on (seed, step, e − ``edge_key_offset``): a batch gives each replica's cell the keys its
+    run alone would use."""
     force = x[vertex_offset + v] * type(gamma_t)(0.0)
     for k in range(vertex_edge_offsets[v], vertex_edge_offsets[v + 1]):
         e = vertex_edges[k]
@@ -62,7 +65,7 @@ def viscous_vertex_force(
         j = edge_vertices[e, 1]
         f_ij = bond_viscous_force(x[vertex_offset + i] - x[vertex_offset + j],
                                   particle_v[vertex_offset + i] - particle_v[vertex_offset + j],
-                                  gamma_t, gamma_c, noise_scale, seed, step, e)
+                                  gamma_t, gamma_c, noise_scale, seed, step, e - edge_key_offset)
         if i == v:
             force = force + f_ij
         else:

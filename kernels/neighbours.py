@@ -22,19 +22,42 @@ from .particle_types import WALL
 
 @wp.struct
 class Box:
-    """lengths [µm] (Lx, Ly, Lz); periodic: 1 per periodic axis; shift [µm]: y offset of T_x."""
+    """lengths [µm] (Lx, Ly, Lz); periodic: 1 per periodic axis; shift [µm]: y offset of T_x;
+    replica_shift [µm]: float32 [replicas], each replica's own row shift (empty: all use ``shift``;
+    kernels that know a particle's replica take its box from :func:`replica_box`)."""
 
     lengths: wp.vec3
     periodic: wp.vec3i
     shift: float
+    replica_shift: wp.array(dtype=float)
 
 
-def make_box(lengths, periodic=(True, True, True), shift: float = 0.0) -> Box:
+def make_box(lengths, periodic=(True, True, True), shift: float = 0.0, replica_shift=None, device=None) -> Box:
+    """A Box; with ``replica_shift`` (one row shift per replica, on ``device``) the replicas of a batch
+    may differ in Δλ (``shift`` is then replica 0's)."""
     box = Box()
     box.lengths = wp.vec3(*[float(v) for v in lengths])
     box.periodic = wp.vec3i(*[1 if p else 0 for p in periodic])
+    if replica_shift is not None:
+        shifts = np.asarray(replica_shift, np.float32).reshape(-1)
+        box.replica_shift = wp.array(shifts, dtype=float, device=device)
+        shift = float(shifts[0])
     box.shift = float(shift)
     return box
+
+
+@wp.func
+def replica_box(box: Box, rep: int) -> Box:
+    """The box of replica ``rep``: ``box`` with that replica's row shift (``box`` itself when it has
+    no per-replica shifts)."""
+    if rep >= box.replica_shift.shape[0]:
+        return box
+    b = Box()
+    b.lengths = box.lengths
+    b.periodic = box.periodic
+    b.shift = box.replica_shift[rep]
+    b.replica_shift = box.replica_shift
+    return b
 
 
 @wp.func
@@ -208,6 +231,7 @@ def build_verlet_list(
     cell_start: wp.array(dtype=wp.int32),
     members: wp.array(dtype=wp.int32),
     capacity: int,
+    replica_flag: wp.array(dtype=wp.int32),
     # outputs
     index: wp.array2d(dtype=wp.int32),
     count: wp.array(dtype=wp.int32),
@@ -218,13 +242,18 @@ def build_verlet_list(
     Each replica has its own grid of cells (``CellList``), so replicas never meet. The query point's
     periodic images that reach the box are enumerated explicitly; for each, the cells overlapping the
     cube of half-side ``radius`` around it (at most 3 per axis, the cells being ≥ radius wide) are
-    visited in a fixed order, members in index order."""
+    visited in a fixed order, members in index order. Only particles of replicas with
+    ``replica_flag`` set are rebuilt; the others keep their rows (their particles were not moved in
+    the arrays)."""
     i = wp.tid()
+    rep = particle_replica[i]
+    if replica_flag[rep] == 0:
+        return
     if particle_type[i] == WALL:
         count[i] = 0
         return
     xi = x[i]
-    rep = particle_replica[i]
+    box = replica_box(box, rep)
     r2 = radius * radius
     c = int(0)
     ax = image_range(xi[0], radius, box.lengths[0], box.periodic[0])
@@ -323,47 +352,67 @@ def list_checksums(
 
 
 @wp.kernel
-def wrap_positions(box: Box, x: wp.array(dtype=wp.vec3)):
+def wrap_positions(box: Box, particle_replica: wp.array(dtype=wp.int32), x: wp.array(dtype=wp.vec3)):
     i = wp.tid()
-    x[i] = wrap_position(x[i], box)
+    x[i] = wrap_position(x[i], replica_box(box, particle_replica[i]))
 
 
 @wp.kernel
-def wrapped_copy(x: wp.array(dtype=wp.vec3), box: Box,
+def wrapped_copy(x: wp.array(dtype=wp.vec3), particle_replica: wp.array(dtype=wp.int32), box: Box,
                  # outputs
                  out: wp.array(dtype=wp.vec3)):
     i = wp.tid()
-    out[i] = wrap_position(x[i], box)
+    out[i] = wrap_position(x[i], replica_box(box, particle_replica[i]))
 
 
 @wp.kernel
 def flag_large_displacement(
     x: wp.array(dtype=wp.vec3),
     x_ref: wp.array(dtype=wp.vec3),
+    particle_replica: wp.array(dtype=wp.int32),
     box: Box,
     half_skin: float,
     # outputs
     flag: wp.array(dtype=wp.int32),
+    replica_flag: wp.array(dtype=wp.int32),
 ):
-    """flag[0] = 1 once any particle moved more than half the skin since the list was built."""
+    """Once a particle moved more than half the skin since its replica's list was built: its
+    replica's flag, and flag[0] (some replica needs a rebuild)."""
     i = wp.tid()
-    d = box_displacement(x[i] - x_ref[i], box)
+    rep = particle_replica[i]
+    d = box_displacement(x[i] - x_ref[i], replica_box(box, rep))
     if wp.length_sq(d) > half_skin * half_skin:
+        replica_flag[rep] = 1
         flag[0] = 1
 
 
 @wp.kernel
-def finish_build(x: wp.array(dtype=wp.vec3),
+def finish_build(x: wp.array(dtype=wp.vec3), particle_replica: wp.array(dtype=wp.int32),
+                 replica_flag: wp.array(dtype=wp.int32),
                  # outputs
-                 x_ref: wp.array(dtype=wp.vec3), flag: wp.array(dtype=wp.int32),
-                 builds: wp.array(dtype=wp.int32)):
-    """x_ref = x; the rebuild flag cleared and the build counted (kernels, not memcpy/memset: the
-    build runs inside conditional graph nodes)."""
+                 x_ref: wp.array(dtype=wp.vec3)):
+    """x_ref = x for the particles of the rebuilt replicas."""
     i = wp.tid()
-    x_ref[i] = x[i]
-    if i == 0:
+    if replica_flag[particle_replica[i]] != 0:
+        x_ref[i] = x[i]
+
+
+@wp.kernel
+def clear_flags(replica_flag: wp.array(dtype=wp.int32),
+                # outputs
+                flag: wp.array(dtype=wp.int32), builds: wp.array(dtype=wp.int32)):
+    """The rebuild flags cleared and the build counted (kernels, not memcpy/memset: the build runs
+    inside conditional graph nodes); one thread per replica."""
+    r = wp.tid()
+    replica_flag[r] = 0
+    if r == 0:
         flag[0] = 0
         builds[0] = builds[0] + 1
+
+
+@wp.kernel
+def set_int(value: int, a: wp.array(dtype=wp.int32)):
+    a[wp.tid()] = value
 
 
 @wp.kernel
@@ -446,6 +495,7 @@ class VerletList:
         self.max_count = wp.zeros(1, dtype=wp.int32, device=dev)
         self.x_ref = wp.zeros(self.n, dtype=wp.vec3, device=dev)
         self.rebuild_flag = wp.zeros(1, dtype=wp.int32, device=dev)
+        self.replica_flag = wp.zeros(self.replica_count, dtype=wp.int32, device=dev)
         self.build_count = wp.zeros(1, dtype=wp.int32, device=dev)
         self.single_replica = wp.zeros(self.n, dtype=wp.int32, device=dev)
 
@@ -458,16 +508,28 @@ class VerletList:
         """List builds so far (a host read)."""
         return int(self.build_count.numpy()[0])
 
-    def build(self, x: wp.array, particle_type: wp.array, particle_replica: wp.array = None):
-        """Rebuild from positions x (wrapped into the box)."""
+    def build(self, x: wp.array, particle_type: wp.array, particle_replica: wp.array = None,
+              all_replicas: bool = True):
+        """Rebuild from positions x (wrapped into the box): every replica, or with ``all_replicas``
+        False those whose ``replica_flag`` ``flag_if_moved`` set (a replica's rows then depend on its
+        own particles only, so a replica of a batch rebuilds when it would alone)."""
         replica = self.single_replica if particle_replica is None else particle_replica
+        if all_replicas:
+            self.flag_all()
         self.cells.sort(x, replica, self.n)
         wp.launch(build_verlet_list, self.n,
                   inputs=[x, particle_type, replica, self.box, self.radius, self.cells.cell_size,
-                          self.cells.dims, self.cells.cell_start, self.cells.members, self.capacity],
+                          self.cells.dims, self.cells.cell_start, self.cells.members, self.capacity,
+                          self.replica_flag],
                   outputs=[self.index, self.count, self.max_count], device=self.device)
-        wp.launch(finish_build, self.n, inputs=[x], outputs=[self.x_ref, self.rebuild_flag, self.build_count],
+        wp.launch(finish_build, self.n, inputs=[x, replica, self.replica_flag], outputs=[self.x_ref],
                   device=self.device)
+        wp.launch(clear_flags, self.replica_count, inputs=[self.replica_flag],
+                  outputs=[self.rebuild_flag, self.build_count], device=self.device)
+
+    def flag_all(self):
+        """Flag every replica for the next rebuild."""
+        wp.launch(set_int, self.replica_count, inputs=[1, self.replica_flag], device=self.device)
 
     def fit_capacity(self, x: wp.array, particle_type: wp.array, particle_replica: wp.array = None,
                      margin: float = 1.0, extra: int = 0):
@@ -485,10 +547,11 @@ class VerletList:
     def check_overflow(self) -> bool:
         return int(self.max_count.numpy()[0]) > self.capacity
 
-    def flag_if_moved(self, x: wp.array):
-        wp.launch(flag_large_displacement, self.n, inputs=[x, self.x_ref, self.box, 0.5 * self.skin],
-                  outputs=[self.rebuild_flag], device=self.device)
+    def flag_if_moved(self, x: wp.array, particle_replica: wp.array = None):
+        replica = self.single_replica if particle_replica is None else particle_replica
+        wp.launch(flag_large_displacement, self.n, inputs=[x, self.x_ref, replica, self.box, 0.5 * self.skin],
+                  outputs=[self.rebuild_flag, self.replica_flag], device=self.device)
 
-    def needs_rebuild(self, x: wp.array) -> bool:
-        self.flag_if_moved(x)
+    def needs_rebuild(self, x: wp.array, particle_replica: wp.array = None) -> bool:
+        self.flag_if_moved(x, particle_replica)
         return bool(self.rebuild_flag.numpy()[0])

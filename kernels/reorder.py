@@ -4,6 +4,21 @@ import warp as wp
 
 
 @wp.kernel
+def flagged_order(members: wp.array(dtype=wp.int32), particle_replica: wp.array(dtype=wp.int32),
+                  replica_flag: wp.array(dtype=wp.int32),
+                  # outputs
+                  order: wp.array(dtype=wp.int32)):
+    """order[k] = members[k] where slot k's replica is flagged for a rebuild, else k (unmoved). The
+    cell order is replica-major and each replica's particles fill one fixed block of slots, so slot k
+    and members[k] belong to the same replica, and a replica not flagged keeps its order."""
+    k = wp.tid()
+    if replica_flag[particle_replica[k]] != 0:
+        order[k] = members[k]
+    else:
+        order[k] = k
+
+
+@wp.kernel
 def gather_vec3(src: wp.array(dtype=wp.vec3), order: wp.array(dtype=wp.int32),
                 # outputs
                 dst: wp.array(dtype=wp.vec3)):

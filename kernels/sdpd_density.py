@@ -16,7 +16,7 @@ import functools
 
 import warp as wp
 
-from .neighbours import Box, box_displacement
+from .neighbours import Box, box_displacement, replica_box
 from .particle_types import FLUID_INNER, WALL
 from .sdpd_smoothing import smoothing_w
 
@@ -43,7 +43,7 @@ def density_kernel(has_membrane: bool = True, has_contrast: bool = True):
         membrane_first: int,
         kind: int,
         h: float,
-        d0: float,
+        replica_density_ref: wp.array(dtype=float),
         p0: float,
         alpha: float,
         b: float,
@@ -57,15 +57,19 @@ def density_kernel(has_membrane: bool = True, has_contrast: bool = True):
         per-particle factors the force pass reads for every neighbour (one 8-byte load); the sign of
         the second is − for FLUID_INNER (the force pass's viscosity-contrast marker, |·| is 1/d).
         wall_pressure_term [k_BT µm³], per replica: the p/d² that WALL particles carry.
+        replica_density_ref [µm⁻³], per replica: the EOS reference d0 (each replica's fluid is
+        calibrated to its own equilibrated block, ``builder.calibrated_parameters``).
         Membrane vertices (i >= membrane_first) are no fluid volume: they neither count in a fluid
         particle's density nor have one (d0, pressure term 0; the force pass does not read it)."""
         i = wp.tid()
+        d0 = replica_density_ref[particle_replica[i]]  # the EOS reference of i's replica [µm⁻³]
         if wp.static(has_membrane):
             if i >= membrane_first:
                 density[i] = d0
                 pressure_terms[i] = wp.vec2(0.0, 1.0 / d0)
                 return
         xi = x[i]
+        box = replica_box(box, particle_replica[i])
         d = smoothing_w(kind, 0.0, h)
         h2 = h * h
         for k in range(count[i]):

@@ -42,7 +42,7 @@ import functools
 import warp as wp
 
 from .membrane_coupling import CouplingCoefficients, coupling_force
-from .neighbours import Box, box_displacement
+from .neighbours import Box, box_displacement, replica_box
 from .pair_random import signed_pair_normals, step_key
 from .sdpd_density import density_kernel
 from .particle_types import is_fluid
@@ -176,6 +176,8 @@ def force_kernel(has_membrane: bool = True, has_contrast: bool = True, split_fri
             omega: wp.array(dtype=wp.vec3),
             particle_id: wp.array(dtype=wp.int32),
             particle_type: wp.array(dtype=wp.int32),
+            particle_replica: wp.array(dtype=wp.int32),
+            replica_seed: wp.array(dtype=wp.uint32),
             pressure_terms: wp.array(dtype=wp.vec2),
             box: Box,
             coeff: SDPDCoefficients,
@@ -191,7 +193,9 @@ def force_kernel(has_membrane: bool = True, has_contrast: bool = True, split_fri
             torque_fric: wp.array(dtype=wp.vec3),
         ):
             i = wp.tid()
-            key = step_key(coeff.seed, step_counter[0])
+            rep = particle_replica[i]
+            key = step_key(replica_seed[rep], step_counter[0])
+            box = replica_box(box, rep)
             torque[i] = wp.vec3()
             if wp.static(has_membrane):
                 if i >= membrane_first:
@@ -215,6 +219,8 @@ def force_kernel(has_membrane: bool = True, has_contrast: bool = True, split_fri
         omega: wp.array(dtype=wp.vec3),
         particle_id: wp.array(dtype=wp.int32),
         particle_type: wp.array(dtype=wp.int32),
+        particle_replica: wp.array(dtype=wp.int32),
+        replica_seed: wp.array(dtype=wp.uint32),
         pressure_terms: wp.array(dtype=wp.vec2),
         box: Box,
         coeff: SDPDCoefficients,
@@ -228,9 +234,13 @@ def force_kernel(has_membrane: bool = True, has_contrast: bool = True, split_fri
         torque: wp.array(dtype=wp.vec3),
     ):
         """f[i] [k_BT/µm] and torque[i] [k_BT] from all pairs within the cutoff (overwritten).
-        Particles i >= membrane_first are membrane vertices (membrane_first = particle count: none)."""
+        Particles i >= membrane_first are membrane vertices (membrane_first = particle count: none).
+        The pair noise of particle i's replica r is keyed on replica_seed[r] (uint32 [replicas]) and
+        replica-local particle ids, so a replica of a batch draws its run alone's numbers."""
         i = wp.tid()
-        key = step_key(coeff.seed, step_counter[0])
+        rep = particle_replica[i]
+        key = step_key(replica_seed[rep], step_counter[0])
+        box = replica_box(box, rep)
         if wp.static(has_membrane):
             if i >= membrane_first:
                 f[i] = membrane_vertex_sum(i, x, v, particle_id, particle_type, pressure_terms, box, coeff,

@@ -16,7 +16,7 @@ reproducible from its seed on any device.
 """
 import warp as wp
 
-from .neighbours import Box, wrap_position
+from .neighbours import Box, replica_box, wrap_position
 from .particle_types import MEMBRANE, WALL, is_fluid
 
 SURFACE_BOTTOM = wp.constant(0)
@@ -48,6 +48,25 @@ class Solids:
     has_plates: wp.int32
     z_bottom: float
     z_top: float
+
+
+@wp.func
+def replica_solids(solids: Solids, box: Box, rep: int) -> Solids:
+    """The solids of replica ``rep``: its own row shift places its post lattice (``box``'s
+    per-replica shifts; ``solids`` itself when the box has none)."""
+    if rep >= box.replica_shift.shape[0]:
+        return solids
+    r = Solids()
+    r.cell = solids.cell
+    r.shift = box.replica_shift[rep]
+    r.has_post = solids.has_post
+    r.post_shape = solids.post_shape
+    r.post_centre = solids.post_centre
+    r.post_size = solids.post_size
+    r.has_plates = solids.has_plates
+    r.z_bottom = solids.z_bottom
+    r.z_top = solids.z_top
+    return r
 
 
 @wp.func
@@ -140,6 +159,7 @@ def is_due(step_counter: wp.array(dtype=wp.int32), interval: int) -> bool:
 @wp.kernel
 def reflect_at_surfaces(
     particle_type: wp.array(dtype=wp.int32),
+    particle_replica: wp.array(dtype=wp.int32),
     solids: Solids,
     box: Box,
     # outputs
@@ -154,6 +174,9 @@ def reflect_at_surfaces(
     i = wp.tid()
     if particle_type[i] == WALL:
         return
+    rep = particle_replica[i]
+    solids = replica_solids(solids, box, rep)
+    box = replica_box(box, rep)
     xi = x[i]
     d, n, s = nearest_surface(xi, solids)
     if d >= 0.0:
@@ -182,7 +205,9 @@ def reflect_at_surfaces(
 def count_inside_solids(
     x: wp.array(dtype=wp.vec3),
     particle_type: wp.array(dtype=wp.int32),
+    particle_replica: wp.array(dtype=wp.int32),
     solids: Solids,
+    box: Box,
     # outputs
     count: wp.array(dtype=wp.int64),
 ):
@@ -190,7 +215,7 @@ def count_inside_solids(
     i = wp.tid()
     if particle_type[i] == WALL:
         return
-    d, n, s = nearest_surface(x[i], solids)
+    d, n, s = nearest_surface(x[i], replica_solids(solids, box, particle_replica[i]))
     if d < 0.0:
         wp.atomic_add(count, 0, wp.int64(1))
 
@@ -225,6 +250,8 @@ def patch_cell(p: wp.vec3, bins: WallBins, box: Box) -> int:
 def wall_bin(x: wp.vec3, replica: int, solids: Solids, bins: WallBins, box: Box):
     """(bin id or −1, layer, d, n, surface) of a particle at x: bin id over
     [replica][surface][patch cell][layer]."""
+    solids = replica_solids(solids, box, replica)
+    box = replica_box(box, replica)
     d, n, s = nearest_surface(x, solids)
     layer = int(-1)
     b = int(-1)
@@ -338,7 +365,7 @@ def update_density_forces(
     layer_volume: wp.array(dtype=float),
     samples: wp.array(dtype=wp.int64),
     number_density: float,
-    gain: float,
+    replica_gain: wp.array(dtype=float),
     step_counter: wp.array(dtype=wp.int32),
     interval: int,
     # outputs
@@ -349,11 +376,12 @@ def update_density_forces(
     """One thread per (replica, surface, density layer): the layer's number density n_k (count /
     samples / layer volume) moves the normal force by gain × (n_k/n − 1): a layer denser than the bulk
     is pushed away from the wall, a depleted one towards it (Fedosov & Karniadakis' boundary pressure
-    force, made adaptive). Clears the counts."""
+    force, made adaptive; gain per replica, its fluid's m c²). Clears the counts."""
     t = wp.tid()
     if not is_due(step_counter, interval):
         return
     s = (t / bins.density_layers) % SURFACE_COUNT
+    gain = replica_gain[t / (bins.density_layers * SURFACE_COUNT)]
     volume = layer_volume[s * bins.density_layers + t % bins.density_layers]
     if volume > 0.0 and samples[0] > wp.int64(0):
         n_k = float(density_counts[t]) / (float(samples[0]) * volume)
@@ -477,8 +505,7 @@ def accumulate_replica_velocity(
 @wp.kernel
 def update_lateral_force(
     velocity_quantum: float,
-    proportional_gain: float,
-    integral_gain: float,
+    replica_gains: wp.array(dtype=wp.vec2),
     step_counter: wp.array(dtype=wp.int32),
     interval: int,
     # outputs
@@ -488,9 +515,11 @@ def update_lateral_force(
     replica_body_force: wp.array(dtype=wp.vec3),
 ):
     """One thread per replica: PI control of the body force along y that holds the mean fluid velocity
-    along y at zero: F_y = I − k_p ⟨u_y⟩ with I ← I − k_i ⟨u_y⟩ per update (gains [k_BT τ/µm²]).
-    Clears the sums."""
+    along y at zero: F_y = I − k_p ⟨u_y⟩ with I ← I − k_i ⟨u_y⟩ per update (replica_gains[r] =
+    (k_p, k_i) [k_BT τ/µm²]). Clears the sums."""
     r = wp.tid()
+    proportional_gain = replica_gains[r][0]
+    integral_gain = replica_gains[r][1]
     if not is_due(step_counter, interval):
         return
     cnt = sums[r, 3]

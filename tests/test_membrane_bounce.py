@@ -143,7 +143,7 @@ class System:
         self.x.assign(x.astype(np.float32))
         self.v.assign(v)
         if box is not None:
-            wp.launch(nb.wrap_positions, self.n_fluid, inputs=[box, self.x[:self.n_fluid]], device=DEVICE)
+            wp.launch(nb.wrap_positions, self.n_fluid, inputs=[box, wp.zeros(self.n_fluid, dtype=wp.int32, device=DEVICE), self.x[:self.n_fluid]], device=DEVICE)
         x_before, v_before = self.x.numpy().copy(), self.v.numpy().copy()  # numpy() is a view on the CPU
         bounce.bounce(self.type, self.replica, self.mass, self.x_old, self.x, self.v, dt, neighbours)
         return x_before, v_before.astype(np.float64)

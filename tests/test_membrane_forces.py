@@ -202,7 +202,7 @@ def _viscous_forces(x: wp.array(dtype=wp.vec3d), v: wp.array(dtype=wp.vec3d), ed
                     offsets: wp.array(dtype=wp.int32), vertex_edges: wp.array(dtype=wp.int32), gamma_t: wp.float64,
                     gamma_c: wp.float64, noise: wp.float64, seed: int, step: int, f: wp.array(dtype=wp.vec3d)):
     i = wp.tid()
-    f[i] = viscous_vertex_force(x, v, 0, i, edges, offsets, vertex_edges, gamma_t, gamma_c, noise, seed, step)
+    f[i] = viscous_vertex_force(x, v, 0, i, edges, offsets, vertex_edges, gamma_t, gamma_c, noise, seed, step, 0)
 
 
 def viscous_forces(x, v, edges, offsets, vertex_edges, gamma_t, gamma_c, noise, seed, step):

@@ -58,14 +58,14 @@ def test_rebuild_criterion_half_skin():
     moved = x0 + d.astype(np.float32)
     moved[:, 2] = np.clip(moved[:, 2], 0.0, L[2] * 0.999)
     xm = wp.array(moved, dtype=wp.vec3, device=DEVICE)
-    wp.launch(nb.wrap_positions, len(moved), inputs=[box, xm], device=DEVICE)
+    wp.launch(nb.wrap_positions, len(moved), inputs=[box, wp.zeros(len(moved), dtype=wp.int32, device=DEVICE), xm], device=DEVICE)
     assert not vl.needs_rebuild(xm)
     ref, _ = _reference_pairs(xm.numpy(), L, per, shift, rc)
     assert len(np.setdiff1d(ref, _list_pairs(vl))) == 0
     # one particle beyond skin/2 trips the flag
     moved[0] = x0[0] + np.array([0.51 * skin, 0.0, 0.0], np.float32)
     xm2 = wp.array(moved, dtype=wp.vec3, device=DEVICE)
-    wp.launch(nb.wrap_positions, len(moved), inputs=[box, xm2], device=DEVICE)
+    wp.launch(nb.wrap_positions, len(moved), inputs=[box, wp.zeros(len(moved), dtype=wp.int32, device=DEVICE), xm2], device=DEVICE)
     assert vl.needs_rebuild(xm2)
 
 
@@ -73,7 +73,7 @@ def test_wrap_carries_row_shift_and_walls_get_no_list():
     box = nb.make_box((10.0, 8.0, 5.0), (True, True, False), 3.0)
     x = wp.array(np.array([[10.5, 1.0, 2.0], [-0.5, 7.5, 2.0], [4.0, 4.0, 2.0]], np.float32), dtype=wp.vec3,
                  device=DEVICE)
-    wp.launch(nb.wrap_positions, 3, inputs=[box, x], device=DEVICE)
+    wp.launch(nb.wrap_positions, 3, inputs=[box, wp.zeros(3, dtype=wp.int32, device=DEVICE), x], device=DEVICE)
     got = x.numpy()
     # leaving through x = Lx re-enters at x - Lx with y - shift (wrapped); through x = 0, y + shift
     np.testing.assert_allclose(got[0], [0.5, (1.0 - 3.0) % 8.0, 2.0], atol=1e-5)
@@ -135,7 +135,7 @@ def test_wrap_just_below_zero_keeps_x_and_row_shift_consistent():
     box = nb.make_box((35.0, 35.0, 10.0), (True, True, False), 2.4)
     x = wp.array(np.array([[-1e-7, 20.0, 5.0], [-0.01, 20.0, 5.0], [35.0, 20.0, 5.0]], np.float32), dtype=wp.vec3,
                  device=DEVICE)
-    wp.launch(nb.wrap_positions, 3, inputs=[box, x], device=DEVICE)
+    wp.launch(nb.wrap_positions, 3, inputs=[box, wp.zeros(3, dtype=wp.int32, device=DEVICE), x], device=DEVICE)
     got = x.numpy()
     for p in got:  # every image is within 1e-5 µm of a lattice translate of its start
         assert 0.0 <= p[0] < 35.0

@@ -146,6 +146,7 @@ class CellsInFluid:
         coupling: ``CouplingSettings``.
         membrane_seed: seed of the membrane bond noise (membrane viscosity only).
         substeps: r-RESPA inner steps of the membrane per fluid step (module docstring; 1 = none).
+        cell_replica: replica of each cell, non-decreasing (default all 0).
 
     Attributes:
         membrane: ``MembraneModel``; bounce: ``MembraneBounce``; coupling: ``CouplingCoefficients``;
@@ -156,14 +157,18 @@ class CellsInFluid:
 
     def __init__(self, mesh: RBCMesh, membrane, fluid_params, box, vertex_offset: int,
                  particle_count: int, device, *, cell_count: int = 1, area0_um2: float, volume0_um3: float,
-                 coupling: CouplingSettings = CouplingSettings(), membrane_seed: int = 0, substeps: int = 1):
+                 coupling: CouplingSettings = CouplingSettings(), membrane_seed: int = 0, substeps: int = 1,
+                 cell_replica=None):
         self.device = wp.get_device(device)
+        self.mesh, self.area0_um2, self.volume0_um3, self.coupling_settings = mesh, area0_um2, volume0_um3, coupling
         self.vertex_offset, self.cell_count = int(vertex_offset), int(cell_count)
         self.membrane = MembraneModel(mesh, membrane, cell_count, vertex_offset, device=self.device,
                                       area0=area0_um2, volume0=volume0_um3)
         self.triangles = np.asarray(mesh.triangles, np.int32)
+        self.cell_replica = np.zeros(cell_count, np.int32) if cell_replica is None else np.asarray(cell_replica,
+                                                                                                   np.int32)
         self.bounce = MembraneBounce(self.membrane.tri_vertices, self.membrane.vertex_cell, vertex_offset, box,
-                                     device=self.device)
+                                     device=self.device, cell_replica=self.cell_replica)
         cutoff = coupling.cutoff_um or fluid_params.cutoff
         if not 0.0 < cutoff <= fluid_params.cutoff:
             raise InputError("coupling.cutoff_um", coupling.cutoff_um, f"0 or in (0, {fluid_params.cutoff:g}] "
@@ -177,6 +182,7 @@ class CellsInFluid:
         self.coupling_friction_rate = max(1.0, fluid_params.inner_viscosity_ratio) * coupling_friction_rate(
             self.gamma, vertex_area, fluid_params.mass, cutoff, coupling.exponent)
         self.dt, self.membrane_seed = float(fluid_params.dt), int(membrane_seed)
+        self.membrane.set_noise_seed(self.membrane_seed)  # before any capture (a host write)
         self.x_old = wp.zeros(particle_count, dtype=wp.vec3, device=self.device)
         self.viscous = any(p.gamma_t > 0.0 or p.gamma_c > 0.0 for p in self.membrane.cell_params)
         if int(substeps) < 1:
@@ -245,7 +251,8 @@ class CellsInFluid:
         x = sim.state.particle_x.numpy()[self.vertex_offset:].astype(np.float64).reshape(self.cell_count, n, 3)
         k = self.bounce.cell_lattice_offset.numpy().astype(np.float64)
         box = sim.model
-        t = np.stack([k[:, 0] * box.box_lengths[0], k[:, 0] * box.box_shift + k[:, 1] * box.box_lengths[1],
+        shift = np.array([box.shift_of(r) for r in self.cell_replica])
+        t = np.stack([k[:, 0] * box.box_lengths[0], k[:, 0] * shift + k[:, 1] * box.box_lengths[1],
                       k[:, 2] * box.box_lengths[2]], axis=1)
         return x + t[:, None, :]
 

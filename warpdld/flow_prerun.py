@@ -249,10 +249,15 @@ def flow_analysis(scene, sampler, gap_sampler, meta, raws=None) -> dict:
     return {k: float(v) for k, v in out.items()}
 
 
+#: Walls arrays that accumulate over the current sampling window (cleared when it closes)
+_WALL_WINDOW_SUMS = ("wall_bin_sums", "wall_density_counts", "samples", "drive_sums", "pressure_sums")
+
+
 def load_into(dev: DevelopedFlow, model, state, walls) -> None:
     """Put the developed flow into a freshly built flow-only Model, State and Walls of the same
     scene (same particle count), with the step counter back at 0: the cell run counts its own steps
-    (its noise, at run.seed, is independent of the pre-run's)."""
+    (its noise, at run.seed, is independent of the pre-run's), and the walls' sampling windows, which
+    the step counter times, start empty (the controllers and adaptive forces carry over)."""
     a = dev.arrays
     data = {k[len("state/"):]: v for k, v in a.items() if k.startswith("state/")}
     data["step_counter"] = np.zeros_like(data["step_counter"])
@@ -262,3 +267,5 @@ def load_into(dev: DevelopedFlow, model, state, walls) -> None:
             getattr(model, k[len("model/"):]).assign(v)
         elif k.startswith("walls/"):
             getattr(walls, k[len("walls/"):]).assign(v)
+    for window in _WALL_WINDOW_SUMS:
+        getattr(walls, window).zero_()

@@ -282,6 +282,12 @@ class MembraneModel:
         self._open_box = make_box((1.0, 1.0, 1.0), (False, False, False))
         self._centre, self._extent = zeros(cell_count, wp.vec3), zeros(cell_count, wp.vec3)
         self._shift = zeros(cell_count, wp.vec3i)
+        self._cell_replica = wp.zeros(cell_count, dtype=wp.int32, device=device)
+        # per cell (seed, bond key offset) of the membrane-viscosity noise: one seed for all cells and
+        # bond keys = global bond indices, unless a batch sets each cell's (set_noise_keys)
+        self.cell_noise = wp.zeros((cell_count, 2), dtype=wp.int32, device=device)
+        self._noise_seed = 0
+        self._noise_keys_fixed = False
         self._no_step = wp.zeros(1, dtype=wp.int32, device=device)
 
     # -- helpers ---------------------------------------------------------------------------------
@@ -294,6 +300,21 @@ class MembraneModel:
         if len(x) == self.vertices_per_cell:
             x = np.tile(x, (self.cell_count, 1))
         return wp.array(x, dtype=self.vec, device=self.device)
+
+    def set_noise_seed(self, seed: int):
+        """One membrane-noise seed for every cell (a host write when it changes: call it before a
+        CUDA graph capture; nothing after ``set_noise_keys``)."""
+        if not self._noise_keys_fixed and int(seed) != self._noise_seed:
+            self.cell_noise.assign(np.tile(np.array([[int(seed), 0]], np.int32), (self.cell_count, 1)))
+            self._noise_seed = int(seed)
+
+    def set_noise_keys(self, seeds, bond_key_offsets):
+        """Each cell's membrane-viscosity noise seed and bond key offset (int [cell_count] each): a
+        batch gives replica r's cell the seed and bond keys of its run alone. Fixed from then on
+        (``eval_forces``' seed is ignored)."""
+        self.cell_noise.assign(np.stack([np.asarray(seeds, np.int64).astype(np.int32),
+                                         np.asarray(bond_key_offsets, np.int32)], axis=1))
+        self._noise_keys_fixed = True
 
     def set_cell_parameters(self, cell: int, params: "SimMembraneParameters"):
         """Give cell ``cell`` its own moduli (the table row the kernels read)."""
@@ -311,7 +332,7 @@ class MembraneModel:
         off = self.vertex_offset if x_offset is None else int(x_offset)
         wp.launch_tiled(measure_cells, dim=[self.cell_count],
                         inputs=[particle_x, particle_x, off, self.cell_vertex_offsets, self.tri_vertices,
-                                self.cell_tri_offsets, self._open_box],
+                                self.cell_tri_offsets, self._cell_replica, self._open_box],
                         outputs=[self.cell_area, self.cell_volume, self._centre, self._extent, self._shift],
                         block_dim=CELL_BLOCK, device=self.device)
 
@@ -344,9 +365,10 @@ class MembraneModel:
             noise = math.sqrt(2.0 * self.params.kT / dt) if thermal else 0.0
             if not isinstance(step, wp.array):
                 step = wp.array([int(step)], dtype=wp.int32, device=self.device)
+            self.set_noise_seed(seed)
         wp.launch(eval_membrane_forces, self.vertex_count, device=self.device,
                   inputs=[particle_x, particle_v, self.vertex_offset, mask, *self._topology(), self._s(scale),
-                          self._s(noise), int(seed), step],
+                          self._s(noise), self.cell_noise, step],
                   outputs=[particle_f])
 
     def eval_viscous_forces(self, particle_x: wp.array, particle_v: wp.array, particle_f: wp.array,

@@ -34,10 +34,13 @@ class Model:
         particle_mass: float32 [particle_count], m [k_BT τ²/µm²].
         particle_inertia: float32 [particle_count], moment of inertia I [k_BT τ²].
         particle_replica: int32 [particle_count], index into the per-replica arrays.
-        particle_id: int32 [particle_count], original index (persistent across reordering).
+        particle_id: int32 [particle_count], original index within its replica (persistent across
+            reordering; keys the pair noise with the replica's seed).
         replica_body_force: vec3 [replica_count], constant body force per particle [k_BT/µm].
         replica_body_force_flip: int32 [replica_count], 1: force reversed for y ≥ Ly/2 (reverse
             Poiseuille drive), 0: uniform.
+        replica_shifts: (Δλ [µm],) per replica when they differ (a batch; ``box.replica_shift`` on the
+            device), else empty: every replica has ``box_shift``.
     """
 
     box: Box
@@ -51,6 +54,11 @@ class Model:
     particle_id: wp.array
     replica_body_force: wp.array
     replica_body_force_flip: wp.array
+    replica_shifts: tuple = ()
+
+    def shift_of(self, replica: int) -> float:
+        """Row shift Δλ [µm] of one replica (a batch's replicas may differ in it)."""
+        return float(self.replica_shifts[replica]) if self.replica_shifts else self.box_shift
 
     @property
     def particle_count(self) -> int:

@@ -28,6 +28,8 @@ a run is bitwise the same captured or not, and reproducible from its seed.
 """
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import warp as wp
 
@@ -54,10 +56,14 @@ class Simulation:
         state: per-step arrays (``warpdld.model.State``), advanced in place.
         params: ``warpdld.fluid.SDPDParams``.
         device: Warp device (defaults to the model's).
-        seed: seed of the pair noise; with the step counter it fixes every random number.
+        seed: seed of the pair noise; with the step counter it fixes every random number. A batch of
+            replicas gives one per replica (a sequence): replica r then draws the numbers of its
+            run alone with seed[r] (its particle ids are replica-local).
         cell_reorder: permute particle arrays into cell order at each list rebuild (faster on GPUs).
         graph_steps: steps per captured CUDA graph in ``run`` (0: no capture).
         cells: ``warpdld.cells.CellsInFluid`` whose membrane vertices are the particle tail (or None).
+        density_ref: EOS reference d0 [µm⁻³] per replica (default params.density_ref for all): the one
+            parameter in which the fluids of a batch's replicas differ (``warpdld.batch``).
 
     Attributes:
         walls: set by the scene builder to an object of ``warpdld.walls`` (or None).
@@ -66,10 +72,16 @@ class Simulation:
     """
 
     def __init__(self, model: Model, state: State, params, device=None, seed: int = 0,
-                 cell_reorder: bool = True, graph_steps: int = 50, cells=None):
+                 cell_reorder: bool = True, graph_steps: int = 50, cells=None, density_ref=None):
         self.model, self.state, self.params = model, state, params
         self.device = wp.get_device(device if device is not None else model.device)
-        self.seed = int(seed)
+        seeds = [int(v) for v in np.atleast_1d(np.asarray(seed, dtype=np.int64))]
+        if len(seeds) not in (1, model.replica_count):
+            raise ValueError(f"{len(seeds)} seeds for {model.replica_count} replicas: give one, or one per replica")
+        self.seeds = seeds * model.replica_count if len(seeds) == 1 else seeds
+        self.seed = self.seeds[0]
+        self.replica_seed = wp.array(np.array([v & 0xFFFFFFFF for v in self.seeds], np.uint32), dtype=wp.uint32,
+                                     device=self.device)
         self.cell_reorder = bool(cell_reorder)
         self.graph_steps = int(graph_steps) if self.device.is_cuda else 0
         self.walls = None
@@ -89,10 +101,17 @@ class Simulation:
         # viscosity contrast (wp.static flags)
         self._density_kernel, self._force_kernel = sdpd_kernels(
             has_membrane=cells is not None, has_contrast=params.inner_friction_scale != 1.0)
-        self._no_wall_pressure = wp.full(model.replica_count, params.reference_pressure_term, dtype=float,
-                                         device=self.device)
+        d0 = np.broadcast_to(np.asarray(params.density_ref if density_ref is None else density_ref, np.float64),
+                             (model.replica_count,))
+        # per replica: the EOS reference d0 and p(d0)/d0², the walls' pressure term without walls
+        self.replica_density_ref = wp.array(d0.astype(np.float32), dtype=float, device=self.device)
+        self._no_wall_pressure = wp.array(np.array([dataclasses.replace(params, density_ref=float(v))
+                                                    .reference_pressure_term for v in d0], np.float32),
+                                          dtype=float, device=self.device)
         self._scratch = {dt: wp.zeros(n, dtype=dt, device=self.device) for dt in (wp.vec3, wp.float32, wp.int32)}
+        self._scratch["order"] = wp.zeros(n, dtype=wp.int32, device=self.device)
         self._graph = None
+        self.neighbours.flag_all()  # the first reordering and build cover every replica
         self._rebuild()
         # the capacity is fixed from here on (captured rebuilds cannot grow it): the longest list of
         # the start × 1.3 + 16 leaves room for density fluctuations and a folding membrane
@@ -118,7 +137,7 @@ class Simulation:
             self.walls.reflect_at_walls(self)
         if self.cells is not None:
             self.cells.bounce_fluid(self)
-        self.neighbours.flag_if_moved(s.particle_x)
+        self.neighbours.flag_if_moved(s.particle_x, m.particle_replica)
         wp.capture_if(self.neighbours.rebuild_flag, on_true=self._rebuild)
         self._compute_forces()
         if self.walls is not None:
@@ -166,10 +185,10 @@ class Simulation:
         wp.launch(self._density_kernel, n,
                   inputs=[s.particle_x, m.particle_type, m.particle_replica, wall_pressure, m.box,
                           self.membrane_first, KERNEL_KINDS[p.kernel], p.cutoff,
-                          p.density_ref, p.p0, p.alpha, p.b, nb.index, nb.count],
+                          self.replica_density_ref, p.p0, p.alpha, p.b, nb.index, nb.count],
                   outputs=[s.particle_density, self.pressure_terms], device=self.device)
         wp.launch(self._force_kernel, n,
-                  inputs=[s.particle_x, s.particle_v, s.particle_omega, m.particle_id, m.particle_type,
+                  inputs=[s.particle_x, s.particle_v, s.particle_omega, m.particle_id, m.particle_type, m.particle_replica, self.replica_seed,
                           self.pressure_terms, m.box, self.coefficients, self.membrane_first, self._coupling,
                           s.step_counter, nb.index, nb.count],
                   outputs=[s.particle_f, s.particle_torque], device=self.device)
@@ -178,14 +197,15 @@ class Simulation:
         """Reorder (optionally) and rebuild the list: kernels only, so it runs in conditional nodes."""
         if self.cell_reorder:
             self._reorder_by_cell()
-        self.neighbours.build(self._list_positions(), self.model.particle_type, self.model.particle_replica)
+        self.neighbours.build(self._list_positions(), self.model.particle_type, self.model.particle_replica,
+                              all_replicas=False)
 
     def _list_positions(self) -> wp.array:
         """Positions wrapped into the box: particle_x itself, or a wrapped copy when cells (unwrapped
         membrane vertices) are present."""
         if self._x_wrapped is None:
             return self.state.particle_x
-        wp.launch(wrapped_copy, self.model.particle_count, inputs=[self.state.particle_x, self.model.box],
+        wp.launch(wrapped_copy, self.model.particle_count, inputs=[self.state.particle_x, self.model.particle_replica, self.model.box],
                   outputs=[self._x_wrapped], device=self.device)
         return self._x_wrapped
 
@@ -195,13 +215,17 @@ class Simulation:
         index it)."""
         cells, k, m = self.neighbours.cells, self.membrane_first, self.model
         cells.sort(self._list_positions(), m.particle_replica, k)
+        order = self._scratch["order"]
+        wp.launch(reorder.flagged_order, k, inputs=[cells.members, m.particle_replica,
+                                                    self.neighbours.replica_flag], outputs=[order],
+                  device=self.device)
         gathers = {wp.vec3: reorder.gather_vec3, wp.float32: reorder.gather_float, wp.int32: reorder.gather_int}
         copies = {wp.vec3: reorder.copy_vec3, wp.float32: reorder.copy_float, wp.int32: reorder.copy_int}
         for owner, names in ((self.model, MODEL_PARTICLE_ARRAYS), (self.state, STATE_PARTICLE_ARRAYS)):
             for name in names:
                 a = getattr(owner, name)
                 tmp = self._scratch[a.dtype]
-                wp.launch(gathers[a.dtype], k, inputs=[a, cells.members], outputs=[tmp], device=self.device)
+                wp.launch(gathers[a.dtype], k, inputs=[a, order], outputs=[tmp], device=self.device)
                 wp.launch(copies[a.dtype], k, inputs=[tmp], outputs=[a], device=self.device)
 
     def _capture(self):
@@ -214,7 +238,7 @@ class Simulation:
     def state_dict(self) -> dict:
         """Everything a bit-exact resume needs: state, the (permuted) model arrays, the list's
         reference positions (the list is rebuilt from them, identically) and the seed."""
-        d = {"state": self.state.to_numpy(), "seed": self.seed,
+        d = {"state": self.state.to_numpy(), "seed": self.seed, "seeds": list(self.seeds),
              "model": {k: getattr(self.model, k).numpy().copy() for k in MODEL_MUTABLE_ARRAYS},
              "neighbour_x_ref": self.neighbours.x_ref.numpy().copy()}
         if self.cells is not None:
@@ -222,8 +246,9 @@ class Simulation:
         return d
 
     def load_state_dict(self, d: dict):
-        if int(d["seed"]) != self.seed:
-            raise ValueError(f"checkpoint seed {d['seed']} differs from the simulation's {self.seed}")
+        saved = [int(v) for v in d.get("seeds", [d["seed"]])]
+        if saved != (self.seeds if len(saved) > 1 else [self.seed]):
+            raise ValueError(f"checkpoint seeds {saved} differ from the simulation's {self.seeds}")
         self.state.assign(d["state"])
         for k in MODEL_MUTABLE_ARRAYS:
             getattr(self.model, k).assign(d["model"][k])

@@ -85,7 +85,8 @@ class Walls:
         geometry: the solids.
         params: ``warpdld.fluid.SDPDParams`` of the fluid.
         replica_count: replicas in the Model (bins, forces and drive exist per replica).
-        body_force: F_x per fluid particle [k_BT/µm] (set in ``Model.replica_body_force`` by the builder;
+        body_force: F_x per fluid particle [k_BT/µm], one or one per replica (set in
+            ``Model.replica_body_force`` by the builder;
             here it scales the lateral controller).
         mean_velocity_estimate: expected mean u_x [µm/τ] for that force (plant gain of the controller).
         zero_lateral_flux: run the lateral PI controller.
@@ -162,13 +163,19 @@ class Walls:
                                           device=dev)
         self.shear_gain = settings.shear_gain * params.eta / (params.number_density * layer * params.cutoff)
         self.density_gain = settings.density_gain * params.mass * params.sound_speed**2 / b.density_layer_um
+        self.replica_density_gain = wp.full(self.replica_count, self.density_gain, dtype=float, device=dev)
         # lateral PI, gains relative to the plant gain K = ⟨u_x⟩/F_x (lateral response taken equal to
         # the axial one): twice the critical damping of the slowest plate mode τ_p = h²ρ/(π²η) once
         # the proportional part has sped it up by (1 + P); the faster modes make the critical gain
         # overshoot by ~15 %
-        self.inverse_plant_gain = body_force / max(mean_velocity_estimate, 1e-30)
+        force = np.broadcast_to(np.asarray(body_force, np.float64), (self.replica_count,))
+        mean = np.broadcast_to(np.asarray(mean_velocity_estimate, np.float64), (self.replica_count,))
+        self.inverse_plant_gain = force / np.maximum(mean, 1e-30)  # per replica
         window = settings.lateral_interval * params.dt
         self.lateral_integral_gain = (1.0 + settings.lateral_proportional) ** 2 * window / (8.0 * tau_p)
+        self.lateral_gains = wp.array(np.stack([settings.lateral_proportional * self.inverse_plant_gain,
+                                                self.lateral_integral_gain * self.inverse_plant_gain], 1),
+                                      dtype=wp.vec2, device=dev)
         self.samplers: list[FlowSampler] = []
 
     def _layer_volumes(self) -> np.ndarray:
@@ -187,7 +194,7 @@ class Walls:
     def reflect_at_walls(self, sim):
         """After the position update: no moving particle stays inside a solid."""
         m, s = sim.model, sim.state
-        wp.launch(kw.reflect_at_surfaces, m.particle_count, inputs=[m.particle_type, self.solids, m.box],
+        wp.launch(kw.reflect_at_surfaces, m.particle_count, inputs=[m.particle_type, m.particle_replica, self.solids, m.box],
                   outputs=[s.particle_x, s.particle_v, self.reflections], device=self.device)
 
     def apply_wall_forces(self, sim):
@@ -212,7 +219,7 @@ class Walls:
         rs = self.replica_count * kw.SURFACE_COUNT
         wp.launch(kw.update_density_forces, rs * self.bins.density_layers,
                   inputs=[self.bins, self.layer_volume, self.samples, self.params.number_density,
-                          self.density_gain, counter, st.update_interval],
+                          self.replica_density_gain, counter, st.update_interval],
                   outputs=[self.wall_density_counts, self.wall_density_force, self.layer_density], device=dev)
         wp.launch(kw.update_shear_forces, rs * self.patch_cells,
                   inputs=[self.bins, self.surface_velocity, self.shear_gain, vq, lq, counter, st.update_interval],
@@ -230,8 +237,7 @@ class Walls:
                       inputs=[s.particle_v, m.particle_type, m.particle_replica, vq, counter, st.sample_interval],
                       outputs=[self.drive_sums], device=dev)
             wp.launch(kw.update_lateral_force, self.replica_count,
-                      inputs=[vq, st.lateral_proportional * self.inverse_plant_gain,
-                              self.lateral_integral_gain * self.inverse_plant_gain, counter, st.lateral_interval],
+                      inputs=[vq, self.lateral_gains, counter, st.lateral_interval],
                       outputs=[self.drive_sums, self.drive_integral, self.drive_mean_velocity,
                                m.replica_body_force], device=dev)
         for sampler in self.samplers:
@@ -254,7 +260,8 @@ class Walls:
         """Moving particles inside a solid now (host sync; 0 after every step by construction)."""
         self._inside.zero_()
         m = sim.model
-        wp.launch(kw.count_inside_solids, m.particle_count, inputs=[sim.state.particle_x, m.particle_type, self.solids],
+        wp.launch(kw.count_inside_solids, m.particle_count, inputs=[sim.state.particle_x, m.particle_type,
+                                                                m.particle_replica, self.solids, m.box],
                   outputs=[self._inside], device=self.device)
         return int(self._inside.numpy()[0])
 

@@ -160,7 +160,7 @@ def case_neighbours(device: str, quick: bool, seed: int = 7) -> list[Row]:
         pos = _wrap_host(pos, L, periodic, shift).astype(np.float32)
         box = nb.make_box(L, periodic, shift)
         x_wp = wp.array(pos, dtype=wp.vec3, device=device)
-        wp.launch(nb.wrap_positions, len(pos), inputs=[box, x_wp], device=device)
+        wp.launch(nb.wrap_positions, len(pos), inputs=[box, wp.zeros(len(pos), dtype=wp.int32, device=device), x_wp], device=device)
         x = x_wp.numpy()
         types = wp.full(len(pos), FLUID_OUTER, dtype=wp.int32, device=device)
         exact = nb.VerletList(len(pos), box, rc, 0.0, device)

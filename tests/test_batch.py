@@ -1,0 +1,79 @@
+"""Batched replicas (warpdld.batch): two DLD cells that differ in Ca, row shift and seed, advanced by
+one set of launches, are each bitwise their run alone, through Verlet-list rebuilds that the two
+replicas need at different steps; and scenes that cannot share launches are refused by name."""
+import dataclasses
+
+import numpy as np
+import pytest
+import warp as wp
+
+from warpdld.batch import Batch, _check_batchable, build_replica
+from warpdld.errors import InputError
+from warpdld.scene import load_scene
+from warpdld.simulation import Simulation
+
+wp.config.log_level = wp.LOG_WARNING
+
+# the tiny DLD cell of scenes/sweep_tiny.toml (λ = 16 µm, D = 5 µm, 3 particles/µm³, 1000-vertex cell)
+TINY = ["geometry.spacing_um=16.0", "geometry.post_diameter_um=5.0", "fluid.number_density_per_um3=3.0",
+        "fluid.cutoff_um=1.5", "cells.center_um=[0.0,8.0,5.0]", "flow.prerun_steps=60", "output.usd=false"]
+POINTS = [(0.05, 1.0, 3), (0.4, 2.0, 4)]  # (Ca, Δλ [µm], seed)
+STEPS = 150
+
+
+def scene(ca, shift, seed, *extra):
+    return load_scene("scenes/dld_rbc.toml", TINY + [f"flow.capillary_number={ca}", f"geometry.row_shift_um={shift}",
+                                                      f"run.seed={seed}", *extra])
+
+
+@pytest.fixture(scope="module")
+def flows(tmp_path_factory):
+    return str(tmp_path_factory.mktemp("flows"))
+
+
+@pytest.fixture(scope="module")
+def alone(flows):
+    """Each point run alone for STEPS steps: (Simulation, list builds)."""
+    out = []
+    for point in POINTS:
+        run = build_replica(scene(*point), "cpu", flows, log=lambda m: None)
+        sim = Simulation(run.model, run.state, run.meta["params"], device="cpu", seed=run.scene.run.seed,
+                         cells=run.meta["cells"])
+        sim.walls = run.walls
+        sim.run(STEPS)
+        out.append(sim)
+    return out
+
+
+def test_each_replica_is_bitwise_its_run_alone(alone, flows):
+    batch = Batch([build_replica(scene(*p), "cpu", flows, log=lambda m: None) for p in POINTS], "cpu")
+    assert batch.bitwise_alone == [True, True]
+    batch.sim.run(STEPS)
+    builds = [sim.neighbours.builds for sim in alone]
+    # the replicas rebuilt their lists at different steps (the batch's count is their union), so
+    # the per-replica rebuild is what keeps each one's sums in its alone order
+    assert builds[0] != builds[1] and batch.sim.neighbours.builds > max(builds)
+    for r, sim in enumerate(alone):
+        idx = batch.replica_particles(r)
+        assert np.array_equal(sim.model.particle_id.numpy(), batch.sim.model.particle_id.numpy()[idx])
+        for name in ("particle_x", "particle_v", "particle_omega", "particle_density"):
+            a, b = getattr(sim.state, name).numpy(), getattr(batch.sim.state, name).numpy()[idx]
+            assert np.array_equal(a, b), (r, name, float(np.abs(a - b).max()))
+        assert np.array_equal(sim.model.replica_body_force.numpy()[0], batch.sim.model.replica_body_force.numpy()[r])
+        assert np.array_equal(sim.walls.wall_shear_force.numpy(),
+                              batch.walls.wall_shear_force.numpy().reshape(2, -1, 3)[r])
+    # the cells moved (the comparison is of a dynamic state, not of a start)
+    x0 = alone[0].cells.unwrapped_vertices(alone[0])[0].mean(axis=0)
+    assert np.isfinite(x0).all()
+
+
+def test_scenes_that_cannot_share_launches_are_refused(flows):
+    a = build_replica(scene(0.05, 1.0, 3), "cpu", flows, log=lambda m: None)
+    contrast = dataclasses.replace(a, scene=dataclasses.replace(
+        a.scene, cells=dataclasses.replace(a.scene.cells, viscosity_ratio=5.0)))
+    with pytest.raises(InputError, match="cells.viscosity_ratio"):
+        _check_batchable([a, contrast])
+    other_post = dataclasses.replace(a, meta={**a.meta, "geometry": dataclasses.replace(
+        a.meta["geometry"], post_diameter_um=6.0)})
+    with pytest.raises(InputError, match="geometry"):
+        _check_batchable([a, other_post])
