@@ -1,0 +1,85 @@
+"""Throughput of batched replicas (``warpdld.batch``): particle-steps/s and post rows per hour for R
+replicas of a DLD cell scene on one device, against R = 1 in the same call.
+
+Usage:
+    python3 tools/bench_batch.py scenes/dld_rbc.toml --device cuda:0 --replicas 1 4 16 64 --steps 2000
+    python3 tools/bench_batch.py scenes/dld_rbc.toml --device cpu --replicas 1 2 --steps 10 --warmup 2
+
+The replicas are the scene at ``--seeds`` different seeds (each built as its run alone starts it,
+without the flow-only pre-run: throughput, not physics), cycled to R; distinct seeds make the
+replicas need their Verlet rebuilds at different steps, as a sweep's points do. Per R: build the
+batch, run ``--warmup`` steps (compilation, graph capture), then time ``--steps`` steps with a device
+sync at both ends. Rows per hour = R × 3600 × steps/s ÷ steps per post passage (the run job's
+number for the scene: λ/(U_ave dt)). Prints one JSON line per R and a Markdown table with card, date
+and command, for docs/benchmarks.md.
+"""
+import argparse
+import datetime
+import json
+import platform
+import sys
+import time
+
+import warp as wp
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("scene")
+    ap.add_argument("--device", default="cuda:0")
+    ap.add_argument("--replicas", type=int, nargs="+", default=[1, 4, 16, 64])
+    ap.add_argument("--seeds", type=int, default=4)
+    ap.add_argument("--steps", type=int, default=2000)
+    ap.add_argument("--warmup", type=int, default=200)
+    ap.add_argument("-o", dest="overrides", action="append", default=[])
+    args = ap.parse_args(argv)
+    for key, value in (("--steps", args.steps), ("--seeds", args.seeds), ("--replicas", min(args.replicas))):
+        if value <= 0:
+            print(f"bench_batch: {key}: got {value}, expected > 0", file=sys.stderr)
+            return 2
+    wp.config.quiet = True
+    from warpdld.batch import Batch, ReplicaRun
+    from warpdld.driver import _build_run
+    from warpdld.scene import load_scene
+    from tools.bench_scene import passages
+
+    runs = []
+    for seed in range(args.seeds):
+        scene = load_scene(args.scene, [*args.overrides, f"run.seed={seed}"])
+        model, state, walls, meta = _build_run(scene, args.device, None, None)
+        runs.append(ReplicaRun(scene, model, state, walls, meta, None))
+    rows = []
+    for R in args.replicas:
+        batch = Batch([runs[k % len(runs)] for k in range(R)], args.device)
+        sim = batch.sim
+        sim.run(args.warmup)
+        wp.synchronize_device(args.device)
+        builds = sim.neighbours.builds
+        t0 = time.perf_counter()
+        sim.run(args.steps)
+        wp.synchronize_device(args.device)
+        seconds = time.perf_counter() - t0
+        rate = args.steps / seconds
+        per = passages(runs[0].scene, runs[0].meta, rate)
+        rows.append({"replicas": R, "device": args.device, "device_name": wp.get_device(args.device).name,
+                     "particles": sim.model.particle_count, "steps": args.steps, "seconds": seconds,
+                     "steps_per_s": rate, "particle_steps_per_s": rate * sim.model.particle_count,
+                     "steps_per_post_passage": per["steps_per_post_passage"],
+                     "rows_per_hour": R * per["post_passages_per_hour"], "list_builds": sim.neighbours.builds - builds,
+                     "substeps": batch.substeps})
+        print(json.dumps(rows[-1]), flush=True)
+        del batch, sim
+    base = rows[0]["rows_per_hour"] / rows[0]["replicas"] if rows[0]["replicas"] == 1 else None
+    print(f"{datetime.date.today()}  {rows[0]['device_name']}  warp {wp.config.version}  python "
+          f"{platform.python_version()}  command: python3 {' '.join(sys.argv)}")
+    print("| replicas | particles | steps/s | particle-steps/s | post rows per hour | vs 1 replica | list builds |")
+    print("|---|---|---|---|---|---|---|")
+    for r in rows:
+        ratio = f"{r['rows_per_hour'] / base:.3g}×" if base else "—"
+        print(f"| {r['replicas']} | {r['particles']} | {r['steps_per_s']:.4g} | {r['particle_steps_per_s']:.4g} | "
+              f"{r['rows_per_hour']:.4g} | {ratio} | {r['list_builds']} |")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
