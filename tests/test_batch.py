@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 import warp as wp
 
-from warpdld.batch import Batch, _check_batchable, build_replica
+from warpdld.batch import Batch, _check_batchable, build_replica, replica_summary, run_batch
 from warpdld.errors import InputError
 from warpdld.scene import load_scene
 from warpdld.simulation import Simulation
@@ -62,9 +62,14 @@ def test_each_replica_is_bitwise_its_run_alone(alone, flows):
         assert np.array_equal(sim.model.replica_body_force.numpy()[0], batch.sim.model.replica_body_force.numpy()[r])
         assert np.array_equal(sim.walls.wall_shear_force.numpy(),
                               batch.walls.wall_shear_force.numpy().reshape(2, -1, 3)[r])
-    # the cells moved (the comparison is of a dynamic state, not of a start)
-    x0 = alone[0].cells.unwrapped_vertices(alone[0])[0].mean(axis=0)
-    assert np.isfinite(x0).all()
+    # run on to a per-replica summary (nothing is decided in 20 steps: the verdict is pending)
+    result = run_batch(batch, 20, 10, log=lambda m: None)
+    assert result.steps == 20 and [len(t) for t in result.tracks] == [3, 3]
+    for r, (ca, shift, seed) in enumerate(POINTS):
+        s = replica_summary(batch, result, r)
+        assert (s["Ca"], s["row_shift_um"], s["seed"], s["bitwise_alone"]) == (ca, shift, seed, True)
+        assert s["verdict_decided"] is False and s["rows_crossed"] == 0 and s["I_d"] is None
+        assert s["u_rbc_um_s"] > 0.0 and s["u_rbc_over_U_ave"] > 0.0  # carried downstream by the flow
 
 
 def test_scenes_that_cannot_share_launches_are_refused(flows):

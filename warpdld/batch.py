@@ -264,7 +264,7 @@ def replica_summary(batch: Batch, result: BatchResult, r: int) -> dict:
     v = result.verdicts[r]
     t = result.tracks[r]
     out = {"Ca": run.scene.flow.capillary_number, "row_shift_um": run.scene.geometry.row_shift_um,
-           "seed": run.scene.run.seed, "steps": result.decided_at[r] or result.steps,
+           "seed": run.scene.run.seed, "steps": result.decided_at_step[r] or result.steps,
            "bitwise_alone": bool(batch.bitwise_alone[r]), "substeps": batch.substeps}
     if v is not None:
         d = v.displacement
