@@ -196,6 +196,21 @@ class Batch:
     def replica_count(self) -> int:
         return len(self.runs)
 
+    def checkpoint_arrays(self) -> dict:
+        """Host copies of everything a bit-exact resume needs (``driver.checkpoint_arrays``)."""
+        from .driver import checkpoint_arrays
+
+        return checkpoint_arrays(self.sim, {})
+
+    def restore(self, arrays: dict):
+        """Put a ``checkpoint_arrays`` result back (into a batch built from the same scenes)."""
+        group = lambda p: {k[len(p) + 1:]: v for k, v in arrays.items() if k.startswith(p + "/")}  # noqa: E731
+        self.sim.load_state_dict({"state": group("state"), "model": group("model"), "seed": self.sim.seed,
+                                  "seeds": self.sim.seeds, "cells": group("cells"),
+                                  "neighbour_x_ref": arrays["neighbour_x_ref"]})
+        for k, v in group("walls").items():
+            getattr(self.walls, k).assign(v)
+
     def replica_particles(self, r: int) -> np.ndarray:
         """Batch particle indices of replica r, in the order of its run alone's arrays (fluid and
         walls as they are now, then its cell's vertices)."""

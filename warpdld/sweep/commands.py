@@ -32,6 +32,9 @@ def add_parsers(sub, device) -> None:
     r.add_argument("--workers", metavar="N", type=int, help="local CPU runs: points at once (default: one per core)")
     r.add_argument("--workers-per-gpu", metavar="K", type=int, default=1,
                    help="local GPU runs: points at once per GPU (default 1)")
+    r.add_argument("--batch", metavar="R", type=int, default=1,
+                   help="up to R points per process as batched replicas of one simulation (points that differ "
+                        "only in Ca, row shift and seed; default 1: a process per point)")
     r.add_argument("--retry-failed", action="store_true", help="run failed points again")
     for name, text in (("status", "print one line per point: state, step, rows, I_d, mode, wall time"),
                        ("collect", "write the sweep's CSV (Ca, Δλ, C, seed, I_d, mode, u_RBC/U_ave, ...)"),
@@ -70,7 +73,8 @@ def sweep_command(args, extra) -> int:
         workspace = args.workspace or os.path.join("sweeps", sweep.name)
         return run_sweep(sweep, workspace, executor=args.executor, device=args.device, workers=args.workers,
                          workers_per_gpu=args.workers_per_gpu, scheduler=args.scheduler,
-                         retry_failed=args.retry_failed, echo=lambda line: print(line, flush=True))
+                         retry_failed=args.retry_failed, batch=args.batch,
+                         echo=lambda line: print(line, flush=True))
     if args.sweep_action == "status":
         print(status_table(args.dir))
     elif args.sweep_action == "collect":

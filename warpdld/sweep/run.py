@@ -30,6 +30,8 @@ from .results import point_row
 
 #: Exit status of ``warpdld sweep`` when it ran every point it could but some failed.
 EXIT_FAILED_POINTS = 4
+#: Directory of a workspace holding one directory per batch (``--batch``): checkpoint and log.
+BATCHES_DIR = "batches"
 
 _children: set[subprocess.Popen] = set()
 _children_lock = threading.Lock()
@@ -59,6 +61,66 @@ def launch_point(point_dir: str, device: str, flow_cache: str | None) -> dict:
         ws.write_failed(point_dir, f"the point's process died by signal {-rc}", "crash")
         state = "failed"
     return {"point": os.path.basename(point_dir), "rc": rc, "state": state}
+
+
+def launch_batch(batch: tuple[str, list[str]], device: str, flow_cache: str | None) -> list[dict]:
+    """Run the points of one batch in one process (``warpdld.sweep.batch_point``, output appended to
+    the batch's log.txt) and wait for it. Returns one ``{"point", "rc", "state"}`` per point."""
+    batch_dir, point_dirs = batch
+    os.makedirs(batch_dir, exist_ok=True)
+    cmd = [sys.executable, "-m", "warpdld.sweep.batch_point", batch_dir, *point_dirs, "--device", device]
+    if flow_cache:
+        cmd += ["--flow-cache", flow_cache]
+    with open(os.path.join(batch_dir, ws.LOG_FILE), "ab") as log:
+        proc = subprocess.Popen(cmd, stdout=log, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL,
+                                env=dict(os.environ, PYTHONUNBUFFERED="1"))
+        with _children_lock:
+            _children.add(proc)
+        try:
+            rc = proc.wait()
+        finally:
+            with _children_lock:
+                _children.discard(proc)
+    out = []
+    for d in point_dirs:
+        state = ws.point_state(d)
+        if rc < 0 and -rc not in (signal.SIGINT, signal.SIGTERM) and state not in ("done", "failed"):
+            ws.write_failed(d, f"the batch's process died by signal {-rc}", "crash")
+            state = "failed"
+        out.append({"point": os.path.basename(d), "rc": rc, "state": state})
+    return out
+
+
+def batch_key(scene) -> str:
+    """Points with the same key can share a batch (``warpdld.batch``): the scene but its Ca, row shift
+    and seed (``Batch`` checks the rest, e.g. that the substep counts allow bitwise replicas)."""
+    import json
+
+    from ..scene import scene_to_dict
+
+    d = scene_to_dict(scene)
+    d["flow"].pop("capillary_number", None)
+    d["geometry"].pop("row_shift_um", None)
+    d["run"].pop("seed", None)
+    d.pop("source", None)
+    return json.dumps(d, sort_keys=True, default=str)
+
+
+def batches(points_and_dirs, size: int, workspace: str) -> list[tuple[str, list[str]]]:
+    """The points in grid order, grouped by ``batch_key`` into batches of at most ``size``; each batch's
+    directory (its checkpoint and log) is named by its points, so a rerun finds it again."""
+    import hashlib
+
+    groups: dict[str, list[str]] = {}
+    for scene, d in points_and_dirs:
+        groups.setdefault(batch_key(scene), []).append(d)
+    out = []
+    for members in groups.values():
+        for k in range(0, len(members), size):
+            chunk = members[k:k + size]
+            tag = hashlib.sha256("\n".join(os.path.basename(d) for d in chunk).encode()).hexdigest()[:12]
+            out.append((os.path.join(workspace, BATCHES_DIR, f"batch-{tag}"), chunk))
+    return out
 
 
 def flow_group(scene, name: str) -> str:
@@ -103,15 +165,15 @@ class _LocalPool:
             self._slots.put(s)
         self._pool = concurrent.futures.ThreadPoolExecutor(len(slots), thread_name_prefix="warpdld-sweep")
 
-    def _task(self, point_dir, flow_cache):
+    def _task(self, launch, target, flow_cache):
         slot = self._slots.get()
         try:
-            return launch_point(point_dir, slot, flow_cache)
+            return launch(target, slot, flow_cache)
         finally:
             self._slots.put(slot)
 
-    def submit(self, point_dir, flow_cache):
-        return self._pool.submit(self._task, point_dir, flow_cache)
+    def submit(self, launch, target, flow_cache):
+        return self._pool.submit(self._task, launch, target, flow_cache)
 
     def wait_any(self, futures):
         return concurrent.futures.wait(futures, return_when=concurrent.futures.FIRST_COMPLETED)
@@ -133,9 +195,10 @@ class _DaskPool:
             raise InputError("--scheduler", scheduler, f"the address of a running Dask scheduler ({e})") from None
         self._device = device or "auto"
 
-    def submit(self, point_dir, flow_cache):
-        return self._client.submit(launch_point, point_dir, self._device, flow_cache, pure=False,
-                                   key=f"warpdld-point-{os.path.basename(point_dir)}-{os.urandom(4).hex()}")
+    def submit(self, launch, target, flow_cache):
+        name = os.path.basename(target if isinstance(target, str) else target[0])
+        return self._client.submit(launch, target, self._device, flow_cache, pure=False,
+                                   key=f"warpdld-{name}-{os.urandom(4).hex()}")
 
     def wait_any(self, futures):
         return self._distributed.wait(list(futures), return_when="FIRST_COMPLETED")
@@ -146,10 +209,14 @@ class _DaskPool:
 
 def run_sweep(sweep, workspace: str, *, executor: str = "local", device: str | None = None,
               workers: int | None = None, workers_per_gpu: int = 1, scheduler: str | None = None,
-              retry_failed: bool = False, echo=print) -> int:
+              retry_failed: bool = False, batch: int = 1, echo=print) -> int:
     """Run every point of ``sweep`` in ``workspace`` that is not done (failed ones only with
-    ``retry_failed``); see the module docstring. Returns 0 when every point is done, EXIT_FAILED_POINTS
-    when some failed, 128 + signal when interrupted (the points checkpoint; rerun to resume)."""
+    ``retry_failed``); see the module docstring. ``batch`` > 1: up to that many compatible points per
+    process, as replicas of one ``warpdld.batch.Batch`` (``batch_key``). Returns 0 when every point is
+    done, EXIT_FAILED_POINTS when some failed, 128 + signal when interrupted (the points checkpoint;
+    rerun to resume)."""
+    if batch < 1:
+        raise InputError("--batch", batch, "an integer >= 1 (points per process)")
     if executor not in ("local", "dask"):
         raise InputError("--executor", executor, "local or dask")
     if executor == "dask" and not scheduler:
@@ -185,26 +252,38 @@ def run_sweep(sweep, workspace: str, *, executor: str = "local", device: str | N
     old = {s: signal.signal(s, stop) for s in (signal.SIGINT, signal.SIGTERM)}
     running, ended, failed = {}, 0, 0
     try:
+        if batch > 1:  # batches: each process develops (or loads) the pre-runs of its row shifts itself
+            chosen = [(p.scene, d) for p, d in zip(sweep.points, dirs) if d in todo]
+            for item in batches(chosen, batch, workspace):
+                running[pool.submit(launch_batch, item, cache)] = (None, item[0])
+            groups = {}
         for key, members in groups.items():  # one per flow group first (all, if its flow is cached)
             first = members if key in done_groups else members[:1]
             for d in first:
-                running[pool.submit(d, cache)] = (key, d)
+                running[pool.submit(launch_point, d, cache)] = (key, d)
             groups[key] = [d for d in members if d not in first]
         while running:
             finished, _ = pool.wait_any(list(running))
             for fut in finished:
                 key, d = running.pop(fut)
                 try:
-                    result = fut.result()
+                    results = fut.result()
                 except Exception as e:  # noqa: BLE001 (a lost Dask worker, say: record, go on)
-                    ws.write_failed(d, f"{type(e).__name__}: {e}", "executor")
-                    result = {"point": os.path.basename(d), "rc": None, "state": "failed"}
-                ended += 1
-                failed += result["state"] == "failed"
-                echo(f"[{ended}/{len(todo)}] {result['point']}: {_describe(d, result['state'])}")
-                if not stopped:
+                    members = [d] if key is not None else next(b for b in batches(
+                        [(p.scene, x) for p, x in zip(sweep.points, dirs) if x in todo], batch, workspace)
+                        if b[0] == d)[1]
+                    results = []
+                    for m in members:
+                        ws.write_failed(m, f"{type(e).__name__}: {e}", "executor")
+                        results.append({"point": os.path.basename(m), "rc": None, "state": "failed"})
+                for result in results if isinstance(results, list) else [results]:
+                    ended += 1
+                    failed += result["state"] == "failed"
+                    point_dir = os.path.join(workspace, ws.POINTS_DIR, result["point"])
+                    echo(f"[{ended}/{len(todo)}] {result['point']}: {_describe(point_dir, result['state'])}")
+                if not stopped and key is not None:
                     for follower in groups.pop(key, []):
-                        running[pool.submit(follower, cache)] = (key, follower)
+                        running[pool.submit(launch_point, follower, cache)] = (key, follower)
     finally:
         for s, h in old.items():
             signal.signal(s, h)

@@ -1,0 +1,194 @@
+"""Sweep points batched in one process: ``python -m warpdld.sweep.batch_point BATCH_DIR POINT_DIR ...``.
+
+The points (scenes that differ in Ca, Δλ and seed; ``warpdld.batch``) advance as replicas of one
+``Batch`` on one device. Every ``output.interval`` steps each undecided replica's cell centre joins
+its track and its vertices its frames (the run job's report steps), and the run job's verdict rule
+is applied; a replica that is
+decided (or reaches its run.steps / run.time_s) gets its ``done.json`` at once, with the summary the
+run job would store (``driver._cell_analysis`` over its frames, the derived numbers of its run
+alone), and runs on with the others until the last one is decided. The batch checkpoints to
+``BATCH_DIR/checkpoint.ckpt`` every ``run.checkpoint_interval`` steps and when stopped (SIGINT,
+SIGTERM: exit 128 + signal); started again with the same points it resumes bit-exactly, the points
+already done staying done. Every point's lock is held while the process runs. Exit status: 0 all
+done, 2 bad input (each point's failed.json says why), 3 failed otherwise.
+"""
+from __future__ import annotations
+
+import argparse
+import contextlib
+import fcntl
+import os
+import sys
+import time
+import traceback
+
+import numpy as np
+
+from . import workspace as ws
+
+CHECKPOINT = "checkpoint.ckpt"
+
+
+def _finish(point_dir: str, batch, r: int, tracks, frames, frame_steps, decision, t0: float, device: str,
+            resumed: bool, names: list[str]):
+    """Write replica r's done marker: the run job's cell summary and derived numbers."""
+    from ..driver import _cell_analysis, derived_numbers
+
+    run = batch.runs[r]
+    derived = derived_numbers(run.scene, run.meta, run.flow_info)
+    summary = _cell_analysis(run.scene, run.meta, np.asarray(frames[r]), batch.cells.triangles, np.asarray(tracks[r]),
+                             decision, derived, frame_steps=np.asarray(frame_steps[r]))
+    analysis = {f"prerun_{k}": v for k, v in (run.flow_info or {}).get("measured", {}).items()}
+    analysis.update({f"cell_{k}": v for k, v in summary.items() if v is not None})
+    ws.write_json(os.path.join(point_dir, ws.DONE_FILE), {
+        "point": os.path.basename(point_dir),
+        "summary": {"analysis": {k: ws._jsonable(v) for k, v in analysis.items()},
+                    "derived": {k: ws._jsonable(v) for k, v in derived.items()}},
+        "wall_s": ws.attempts_wall_s(point_dir) + (time.time() - t0), "device": device,
+        "resumed": resumed, "finished": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
+        "batch": names, "steps": int(batch.sim.step_count), "bitwise_alone": bool(batch.bitwise_alone[r])})
+
+
+def run_batch_points(batch_dir: str, point_dirs: list[str], device: str, flow_cache: str | None) -> int:
+    """Run (or resume) the points of one batch; see the module docstring."""
+    from ..analysis.dld_cell import default_rows, verdict
+    from ..batch import Batch, build_replica
+    from ..cli import _init_warp, resolve_device
+    from ..driver import _Stop, run_length
+    from ..errors import InputError
+    from ..io.checkpoint import load_checkpoint, save_checkpoint
+    from ..scene import load_scene
+
+    t0 = time.time()
+    os.makedirs(batch_dir, exist_ok=True)
+    ckpt = os.path.join(batch_dir, CHECKPOINT)
+    names = [os.path.basename(d) for d in point_dirs]
+    resumed = os.path.exists(ckpt)
+    rc = 3
+    try:
+        wp = _init_warp()
+        wp.config.log_level = wp.LOG_WARNING
+        dev = resolve_device(device)
+        scenes = [load_scene(os.path.join(d, ws.SCENE_FILE)) for d in point_dirs]
+        for key, values in (("output.interval", [s.output.interval for s in scenes]),
+                            ("run.checkpoint_interval", [s.run.checkpoint_interval for s in scenes])):
+            if len(set(values)) > 1:
+                raise InputError(key, values[1], f"{values[0]} for every point of a batch")
+        stage = lambda m: print(f"  [{time.strftime('%H:%M:%S')}] {m}", flush=True)  # noqa: E731
+        runs = [build_replica(s, dev, flow_cache, log=stage) for s in scenes]
+        batch = Batch(runs, dev)
+        sim, R = batch.sim, batch.replica_count
+        dt_s = runs[0].meta["params"].dt * runs[0].meta["units"].time_s
+        interval, ck_every = scenes[0].output.interval, max(1, scenes[0].run.checkpoint_interval)
+        geometry = runs[0].meta["geometry"]
+        limits = [run_length(s, dt_s) for s in scenes]
+        targets = [s.run.rows or default_rows(s.geometry.spacing_um, s.geometry.row_shift_um) for s in scenes]
+        tracks = [[] for _ in range(R)]
+        frames = [[] for _ in range(R)]
+        frame_steps = [[] for _ in range(R)]
+        finished = [os.path.exists(os.path.join(d, ws.DONE_FILE)) for d in point_dirs]
+        if resumed:
+            arrays, meta = load_checkpoint(ckpt)
+            if meta.get("points") != names:
+                raise InputError("batch", batch_dir, f"a checkpoint of the points {names} (it holds {meta.get('points')})")
+            batch.restore(arrays)
+            for r in range(R):
+                tracks[r] = list(arrays[f"replica{r}/track"])
+                frames[r] = list(arrays[f"replica{r}/vertices_um"])
+                frame_steps[r] = list(arrays[f"replica{r}/frame_steps"])
+            stage(f"resumed {R} replicas at step {sim.step_count}")
+
+        def record(step: int):
+            x = batch.cells.unwrapped_vertices(sim)
+            for r in range(R):
+                if not finished[r]:
+                    tracks[r].append([step * dt_s, *x[r].mean(axis=0)[:2]])
+                    frames[r].append(x[r].astype(np.float32))
+                    frame_steps[r].append(step)
+
+        def checkpoint():
+            a = batch.checkpoint_arrays()
+            for r in range(R):
+                a[f"replica{r}/track"] = np.asarray(tracks[r], np.float64).reshape(-1, 3)
+                a[f"replica{r}/vertices_um"] = np.asarray(frames[r], np.float32).reshape(
+                    -1, batch.vertices_per_cell, 3)
+                a[f"replica{r}/frame_steps"] = np.asarray(frame_steps[r], np.int64)
+            save_checkpoint(ckpt, a, {"points": names, "step": sim.step_count})
+
+        if not resumed:  # the run job's track starts at step 0, its frames at the first report
+            x0 = batch.cells.unwrapped_vertices(sim)
+            for r in range(R):
+                tracks[r].append([0.0, *x0[r].mean(axis=0)[:2]])
+        stage(f"batch of {R} replicas ({sim.model.particle_count} particles), {sum(finished)} done")
+        start, start_step = time.perf_counter(), sim.step_count
+        with _Stop() as stop:
+            while not all(finished):
+                sim.run(interval)
+                s = sim.step_count
+                record(s)
+                for r, (run, d) in enumerate(zip(runs, point_dirs)):
+                    if finished[r]:
+                        continue
+                    t = np.asarray(tracks[r])
+                    g = run.scene.geometry
+                    v = verdict(t[:, 1], t[:, 2], geometry.post_centre_um, g.spacing_um, g.row_shift_um, targets[r],
+                                zigzag_periods=1 if run.scene.run.verdict else 0)
+                    if v.decided or (limits[r] is not None and s >= limits[r]):
+                        _finish(d, batch, r, tracks, frames, frame_steps, v, t0, dev, resumed, names)
+                        finished[r] = True
+                        stage(f"{os.path.basename(d)}: {v.mode or '-'} after {v.rows} rows at step {s}")
+                if not np.all(np.isfinite(sim.state.particle_x.numpy()[batch.vertex_offset:])):
+                    raise RuntimeError(f"a non-finite membrane position by step {s}")
+                rate = (s - start_step) / max(time.perf_counter() - start, 1e-9)
+                print(f"step {s}: {sum(finished)}/{R} done, {rate:.0f} steps/s", flush=True)
+                if s % ck_every < interval or stop.signal is not None:
+                    checkpoint()
+                if stop.signal is not None:
+                    print(f"stopped by signal {stop.signal} at step {s}; checkpoint written", flush=True)
+                    rc = 128 + int(stop.signal)
+                    break
+            else:
+                rc = 0
+    except InputError as e:
+        for d in point_dirs:
+            if not os.path.exists(os.path.join(d, ws.DONE_FILE)):
+                ws.write_failed(d, str(e), "input")
+        rc = 2
+    except Exception as e:  # noqa: BLE001 (recorded on every point of the batch)
+        traceback.print_exc()
+        for d in point_dirs:
+            if not os.path.exists(os.path.join(d, ws.DONE_FILE)):
+                ws.write_failed(d, f"{type(e).__name__}: {e}", "error")
+        rc = 3
+    for d in point_dirs:
+        ws.append_attempt(d, t0, time.time(), rc, resumed)
+    return rc
+
+
+def main(argv: list[str] | None = None) -> int:
+    from .point import _die_with_parent
+
+    p = argparse.ArgumentParser(prog="python -m warpdld.sweep.batch_point")
+    p.add_argument("batch_dir")
+    p.add_argument("point_dirs", nargs="+")
+    p.add_argument("--device", default="auto")
+    p.add_argument("--flow-cache", default=None)
+    args = p.parse_args(argv)
+    _die_with_parent()
+    with contextlib.ExitStack() as locks:
+        for d in sorted(args.point_dirs):  # a fixed order: two processes never deadlock
+            fh = locks.enter_context(open(os.path.join(d, ws.LOCK_FILE), "a"))
+            fcntl.flock(fh, fcntl.LOCK_EX)
+        pending = [d for d in args.point_dirs if ws.point_state(d, locked_by_us=True) != "done"]
+        if not pending:
+            return 0
+        for d in pending:
+            if os.path.exists(os.path.join(d, ws.FAILED_FILE)):
+                os.remove(os.path.join(d, ws.FAILED_FILE))  # a retry
+        print(f"warpdld sweep batch {args.batch_dir}: {len(args.point_dirs)} points on {args.device} "
+              f"(pid {os.getpid()})", flush=True)
+        return run_batch_points(args.batch_dir, args.point_dirs, args.device, args.flow_cache)
+
+
+if __name__ == "__main__":
+    sys.exit(main())
