@@ -103,6 +103,7 @@ def batch_key(scene) -> str:
     d["geometry"].pop("row_shift_um", None)
     d["run"].pop("seed", None)
     d.pop("source", None)
+    d.pop("overrides", None)  # how the scene was made, not what it is
     return json.dumps(d, sort_keys=True, default=str)
 
 

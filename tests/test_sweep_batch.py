@@ -1,0 +1,99 @@
+"""`warpdld sweep --batch`: the 2 × 2 tiny DLD sweep (Ca × Δλ) run as one batch of four replicas gives
+every point the summary the unbatched sweep gives it (equal JSON), and a batch killed mid-way
+(SIGTERM after its first checkpoint) resumes to the same summaries."""
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import pytest
+
+from warpdld.cli import main
+from warpdld.sweep import workspace as ws
+
+REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+SWEEP = f"""
+[sweep]
+scene = "{os.path.join(REPO, 'scenes', 'dld_rbc.toml')}"
+[set]
+geometry.spacing_um = 16.0
+geometry.post_diameter_um = 5.0
+fluid.number_density_per_um3 = 3.0
+fluid.cutoff_um = 1.5
+cells.center_um = [0.0, 8.0, 5.0]
+flow.prerun_steps = 60
+run.steps = 60
+run.checkpoint_interval = 20
+output.interval = 10
+output.usd = false
+[grid]
+flow.capillary_number = [0.05, 0.4]
+geometry.row_shift_um = [1.0, 2.0]
+"""
+
+
+def _summaries(workspace):
+    return {os.path.basename(d): ws.read_json(os.path.join(d, ws.DONE_FILE))["summary"]
+            for d in ws.point_dirs(str(workspace))}
+
+
+@pytest.fixture(scope="module")
+def sweep_file(tmp_path_factory):
+    path = tmp_path_factory.mktemp("sweep") / "tiny.toml"
+    path.write_text(SWEEP)
+    return str(path)
+
+
+@pytest.fixture(scope="module")
+def unbatched(sweep_file, tmp_path_factory):
+    workspace = tmp_path_factory.mktemp("unbatched") / "ws"
+    assert main(["sweep", sweep_file, "--workspace", str(workspace), "--device", "cpu", "--workers", "2"]) == 0
+    return _summaries(workspace)
+
+
+def test_batched_sweep_gives_the_unbatched_summaries(sweep_file, unbatched, tmp_path):
+    workspace = tmp_path / "ws"
+    assert main(["sweep", sweep_file, "--workspace", str(workspace), "--device", "cpu", "--workers", "1",
+                 "--batch", "4"]) == 0
+    batched = _summaries(workspace)
+    assert sorted(batched) == sorted(unbatched) and len(batched) == 4
+    for name, summary in batched.items():
+        assert summary["analysis"]["cell_u_rbc_um_s"] > 0.0  # the cells moved
+        assert summary == unbatched[name], name
+    done = ws.read_json(os.path.join(workspace, ws.POINTS_DIR, "Ca0.4_dl2", ws.DONE_FILE))
+    assert done["batch"] == sorted(batched) and done["bitwise_alone"] is True
+
+
+def test_killed_batch_resumes_to_the_same_summaries(sweep_file, unbatched, tmp_path):
+    workspace = tmp_path / "ws"
+    cmd = [sys.executable, "-m", "warpdld", "sweep", sweep_file, "--workspace", str(workspace), "--device", "cpu",
+           "--workers", "1", "--batch", "4"]
+    proc = subprocess.Popen(cmd, cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.STDOUT)
+    batches = workspace / "batches"
+    deadline = time.time() + 600
+    while not list(batches.glob("*/checkpoint.ckpt")) and proc.poll() is None and time.time() < deadline:
+        time.sleep(0.2)
+    assert proc.poll() is None, proc.stdout.read().decode()[-2000:]
+    proc.send_signal(signal.SIGTERM)  # the sweep passes it on; the batch checkpoints and stops
+    out = proc.communicate(timeout=600)[0].decode()
+    assert proc.returncode == 128 + signal.SIGTERM, out[-2000:]
+    assert not _summaries_done(workspace), "the batch finished before the signal: nothing resumed"
+    log = next(batches.glob("*/log.txt")).read_text()
+    assert "checkpoint written" in log
+    assert main(["sweep", sweep_file, "--workspace", str(workspace), "--device", "cpu", "--workers", "1",
+                 "--batch", "4"]) == 0
+    assert "resumed 4 replicas at step" in next(batches.glob("*/log.txt")).read_text()
+    assert _physics(_summaries(workspace)) == _physics(unbatched)
+
+
+def _physics(summaries):
+    """The summaries without ``prerun_loaded`` (whether the flow came from the cache: a resumed batch
+    loads what its first attempt developed)."""
+    return {k: {**s, "derived": {n: v for n, v in s["derived"].items() if n != "prerun_loaded"}}
+            for k, s in summaries.items()}
+
+
+def _summaries_done(workspace) -> bool:
+    return all(os.path.exists(os.path.join(d, ws.DONE_FILE)) for d in ws.point_dirs(str(workspace)))
