@@ -6,7 +6,8 @@ forces at the new positions with the half-step velocities, then ``integrate_seco
 replica [k_BT/µm per particle], on FLUID_OUTER and FLUID_INNER particles only (the paper: "a constant
 body force applied to each fluid particle"; membrane vertices are moved by the fluid, not driven); a
 replica with ``replica_body_force_flip`` = 1 has the force reversed for y ≥ Ly/2 (the
-reverse-Poiseuille drive). WALL particles never move (v, ω stay 0). MEMBRANE
+reverse-Poiseuille drive). WALL particles never move (v, ω stay 0), nor do the particles of a replica
+whose ``replica_active`` is 0 (a batch's replica frozen once decided, ``warpdld.batch``). MEMBRANE
 vertices are not wrapped: each cell stays contiguous for its mesh forces and the bounce-back
 (``membrane_bounce.recentre_cells`` moves a whole cell back by a lattice vector instead).
 """
@@ -34,6 +35,7 @@ def integrate_first_half(
     particle_mass: wp.array(dtype=float),
     particle_inertia: wp.array(dtype=float),
     particle_replica: wp.array(dtype=wp.int32),
+    replica_active: wp.array(dtype=wp.int32),
     replica_body_force: wp.array(dtype=wp.vec3),
     replica_body_force_flip: wp.array(dtype=wp.int32),
     box: Box,
@@ -46,7 +48,7 @@ def integrate_first_half(
     omega: wp.array(dtype=wp.vec3),
 ):
     i = wp.tid()
-    if particle_type[i] == WALL:
+    if particle_type[i] == WALL or replica_active[particle_replica[i]] == 0:
         return
     xi = x[i]
     fb = body_force(particle_type[i], particle_replica[i], xi[1], box, replica_body_force, replica_body_force_flip)
@@ -65,6 +67,7 @@ def integrate_second_half(
     particle_mass: wp.array(dtype=float),
     particle_inertia: wp.array(dtype=float),
     particle_replica: wp.array(dtype=wp.int32),
+    replica_active: wp.array(dtype=wp.int32),
     replica_body_force: wp.array(dtype=wp.vec3),
     replica_body_force_flip: wp.array(dtype=wp.int32),
     box: Box,
@@ -77,7 +80,7 @@ def integrate_second_half(
     omega: wp.array(dtype=wp.vec3),
 ):
     i = wp.tid()
-    if particle_type[i] == WALL:
+    if particle_type[i] == WALL or replica_active[particle_replica[i]] == 0:
         return
     fb = body_force(particle_type[i], particle_replica[i], x[i][1], box, replica_body_force, replica_body_force_flip)
     v[i] = v[i] + (0.5 * dt / particle_mass[i]) * (f[i] + fb)

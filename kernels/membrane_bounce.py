@@ -303,6 +303,7 @@ def earliest_listed_crossing(
 def bounce_off_membranes(
     particle_type: wp.array(dtype=wp.int32),
     particle_replica: wp.array(dtype=wp.int32),
+    replica_active: wp.array(dtype=wp.int32),
     particle_mass: wp.array(dtype=float),
     x_old: wp.array(dtype=wp.vec3),
     list_index: wp.array2d(dtype=wp.int32),
@@ -336,6 +337,9 @@ def bounce_off_membranes(
         return
     xo = x_old[i]
     replica = particle_replica[i]
+    if replica < replica_active.shape[0]:
+        if replica_active[replica] == 0:
+            return
     box = replica_box(box, replica)
     path = box_displacement(x[i] - xo, box)
     path_length = wp.length(path)
@@ -574,6 +578,7 @@ class MembraneBounce:
         self.cell_shift = wp.zeros(self.cell_count, dtype=wp.vec3i, device=self.device)
         self.vertex_impulse_fixed = wp.zeros((self.vertex_count, 3), dtype=wp.int64, device=self.device)
         self.counters = wp.zeros(3, dtype=wp.int64, device=self.device)
+        self._all_active = wp.zeros(0, dtype=wp.int32, device=self.device)  # empty: every replica active
         self.cell_lattice_offset = wp.zeros(self.cell_count, dtype=wp.vec3i, device=self.device)
 
     def measure(self, x_old: wp.array, x: wp.array, cell_area: wp.array = None, cell_volume: wp.array = None):
@@ -588,7 +593,8 @@ class MembraneBounce:
                         block_dim=CELL_BLOCK, device=self.device)
 
     def bounce(self, particle_type: wp.array, particle_replica: wp.array, particle_mass: wp.array,
-               x_old: wp.array, x: wp.array, v: wp.array, dt: float, neighbours, measured: bool = False):
+               x_old: wp.array, x: wp.array, v: wp.array, dt: float, neighbours, measured: bool = False,
+               replica_active: wp.array = None):
         """Bounce the fluid particles of one step [dt τ] off the membranes and give the momentum to the
         vertices (their v changes by impulse / mass).
 
@@ -598,12 +604,15 @@ class MembraneBounce:
         velocities of the drift, updated in place (bounced fluid particles, membrane vertices).
         neighbours: the Verlet list (``index`` [capacity, N], ``count`` [N], ``cutoff`` [µm]), valid
         at x_old (every particle within skin/2 of its build position). measured: ``measure(x_old, x)``
-        already ran this step.
+        already ran this step. replica_active: int32 [replicas], 0 for a frozen replica (its particles are
+        not bounced; default: all active).
         """
         if not measured:
             self.measure(x_old, x)
         wp.launch(bounce_off_membranes, len(particle_type),
-                  inputs=[particle_type, particle_replica, particle_mass, x_old, neighbours.index, neighbours.count,
+                  inputs=[particle_type, particle_replica,
+                          self._all_active if replica_active is None else replica_active, particle_mass, x_old,
+                          neighbours.index, neighbours.count,
                           float(neighbours.cutoff), self.tri_vertices, self.vertex_tri_offsets, self.vertex_tris,
                           self.vertex_cell, self.replica_cells, self.vertex_offset, self.cell_centre,
                           self.cell_extent, self.box, float(dt), self.impulse_quantum],

@@ -119,6 +119,8 @@ def membrane_kick_drift(
     in_offset: int,
     vertex_offset: int,
     particle_mass: wp.array(dtype=float),
+    particle_replica: wp.array(dtype=wp.int32),
+    replica_active: wp.array(dtype=wp.int32),
     edge_vertices: wp.array2d(dtype=wp.int32),
     edge_wings: wp.array2d(dtype=wp.int32),
     edge_length0: wp.array(dtype=float),
@@ -144,6 +146,8 @@ def membrane_kick_drift(
     at x_in[in_offset + m], x_out[out_offset + m], particle arrays at vertex_offset + m)."""
     m = wp.tid()
     i = vertex_offset + m
+    if replica_active[particle_replica[i]] == 0:  # a frozen replica's cell stays where it is
+        return
     force = conservative_vertex_force(x_in, in_offset, m, CONSERVATIVE_TERMS, edge_vertices, edge_wings, edge_length0,
                                       tri_vertices, tri_area0, vertex_edge_offsets, vertex_edges, vertex_tri_offsets,
                                       vertex_tris, vertex_cell, cell_moduli, cell_area, cell_volume, cell_area0,
@@ -157,6 +161,8 @@ def membrane_kick_drift(
 def membrane_first_drift(
     x_old: wp.array(dtype=wp.vec3),
     particle_v: wp.array(dtype=wp.vec3),
+    particle_replica: wp.array(dtype=wp.int32),
+    replica_active: wp.array(dtype=wp.int32),
     vertex_offset: int,
     h: float,
     # outputs
@@ -167,4 +173,6 @@ def membrane_first_drift(
     half kick, which carries the first inner half kick, has updated v)."""
     m = wp.tid()
     i = vertex_offset + m
+    if replica_active[particle_replica[i]] == 0:
+        return
     x_out[out_offset + m] = x_old[i] + h * particle_v[i]

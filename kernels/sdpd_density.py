@@ -38,6 +38,7 @@ def density_kernel(has_membrane: bool = True, has_contrast: bool = True):
         x: wp.array(dtype=wp.vec3),
         particle_type: wp.array(dtype=wp.int32),
         particle_replica: wp.array(dtype=wp.int32),
+        replica_active: wp.array(dtype=wp.int32),
         wall_pressure_term: wp.array(dtype=float),
         box: Box,
         membrane_first: int,
@@ -62,6 +63,8 @@ def density_kernel(has_membrane: bool = True, has_contrast: bool = True):
         Membrane vertices (i >= membrane_first) are no fluid volume: they neither count in a fluid
         particle's density nor have one (d0, pressure term 0; the force pass does not read it)."""
         i = wp.tid()
+        if replica_active[particle_replica[i]] == 0:  # a frozen replica: nothing moves, nothing to update
+            return
         d0 = replica_density_ref[particle_replica[i]]  # the EOS reference of i's replica [µm⁻³]
         if wp.static(has_membrane):
             if i >= membrane_first:

@@ -178,6 +178,7 @@ def force_kernel(has_membrane: bool = True, has_contrast: bool = True, split_fri
             particle_type: wp.array(dtype=wp.int32),
             particle_replica: wp.array(dtype=wp.int32),
             replica_seed: wp.array(dtype=wp.uint32),
+            replica_active: wp.array(dtype=wp.int32),
             pressure_terms: wp.array(dtype=wp.vec2),
             box: Box,
             coeff: SDPDCoefficients,
@@ -194,6 +195,8 @@ def force_kernel(has_membrane: bool = True, has_contrast: bool = True, split_fri
         ):
             i = wp.tid()
             rep = particle_replica[i]
+            if replica_active[rep] == 0:
+                return
             key = step_key(replica_seed[rep], step_counter[0])
             box = replica_box(box, rep)
             torque[i] = wp.vec3()
@@ -221,6 +224,7 @@ def force_kernel(has_membrane: bool = True, has_contrast: bool = True, split_fri
         particle_type: wp.array(dtype=wp.int32),
         particle_replica: wp.array(dtype=wp.int32),
         replica_seed: wp.array(dtype=wp.uint32),
+        replica_active: wp.array(dtype=wp.int32),
         pressure_terms: wp.array(dtype=wp.vec2),
         box: Box,
         coeff: SDPDCoefficients,
@@ -239,6 +243,8 @@ def force_kernel(has_membrane: bool = True, has_contrast: bool = True, split_fri
         replica-local particle ids, so a replica of a batch draws its run alone's numbers."""
         i = wp.tid()
         rep = particle_replica[i]
+        if replica_active[rep] == 0:  # a frozen replica (``warpdld.batch``): its forces are not used
+            return
         key = step_key(replica_seed[rep], step_counter[0])
         box = replica_box(box, rep)
         if wp.static(has_membrane):

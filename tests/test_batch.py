@@ -1,7 +1,9 @@
 """Batched replicas (warpdld.batch): two DLD cells that differ in Ca, row shift and seed, advanced by
 one set of launches, are each bitwise their run alone, through Verlet-list rebuilds that the two
-replicas need at different steps; and scenes that cannot share launches are refused by name."""
+replicas need at different steps, and a frozen (decided) replica changes nothing of the other; and
+scenes that cannot share launches are refused by name."""
 import dataclasses
+import os
 
 import numpy as np
 import pytest
@@ -19,6 +21,8 @@ TINY = ["geometry.spacing_um=16.0", "geometry.post_diameter_um=5.0", "fluid.numb
         "fluid.cutoff_um=1.5", "cells.center_um=[0.0,8.0,5.0]", "flow.prerun_steps=60", "output.usd=false"]
 POINTS = [(0.05, 1.0, 3), (0.4, 2.0, 4)]  # (Ca, Δλ [µm], seed)
 STEPS = 150
+# the device of the comparison (cuda:0 on a GPU machine: the claim is bitwise there too)
+DEVICE = os.environ.get("WARPDLD_TEST_DEVICE", "cpu")
 
 
 def scene(ca, shift, seed, *extra):
@@ -36,8 +40,8 @@ def alone(flows):
     """Each point run alone for STEPS steps: (Simulation, list builds)."""
     out = []
     for point in POINTS:
-        run = build_replica(scene(*point), "cpu", flows, log=lambda m: None)
-        sim = Simulation(run.model, run.state, run.meta["params"], device="cpu", seed=run.scene.run.seed,
+        run = build_replica(scene(*point), DEVICE, flows, log=lambda m: None)
+        sim = Simulation(run.model, run.state, run.meta["params"], device=DEVICE, seed=run.scene.run.seed,
                          cells=run.meta["cells"])
         sim.walls = run.walls
         sim.run(STEPS)
@@ -46,7 +50,7 @@ def alone(flows):
 
 
 def test_each_replica_is_bitwise_its_run_alone(alone, flows):
-    batch = Batch([build_replica(scene(*p), "cpu", flows, log=lambda m: None) for p in POINTS], "cpu")
+    batch = Batch([build_replica(scene(*p), DEVICE, flows, log=lambda m: None) for p in POINTS], DEVICE)
     assert batch.bitwise_alone == [True, True]
     batch.sim.run(STEPS)
     builds = [sim.neighbours.builds for sim in alone]
@@ -70,6 +74,17 @@ def test_each_replica_is_bitwise_its_run_alone(alone, flows):
         assert (s["Ca"], s["row_shift_um"], s["seed"], s["bitwise_alone"]) == (ca, shift, seed, True)
         assert s["verdict_decided"] is False and s["rows_crossed"] == 0 and s["I_d"] is None
         assert s["u_rbc_um_s"] > 0.0 and s["u_rbc_over_U_ave"] > 0.0  # carried downstream by the flow
+    # a frozen replica (decided, in a sweep) stands still; the other runs on as alone, bit for bit
+    alone[1].run(20)  # to the batch's step
+    batch.freeze(0)
+    frozen = batch.replica_particles(0)
+    x0 = batch.sim.state.particle_x.numpy()[frozen]
+    batch.sim.run(20)
+    alone[1].run(20)
+    assert np.array_equal(batch.sim.state.particle_x.numpy()[frozen], x0)
+    idx = batch.replica_particles(1)
+    for name in ("particle_x", "particle_v"):
+        assert np.array_equal(getattr(alone[1].state, name).numpy(), getattr(batch.sim.state, name).numpy()[idx])
 
 
 def test_scenes_that_cannot_share_launches_are_refused(flows):

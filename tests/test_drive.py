@@ -33,7 +33,7 @@ def drive_per_particle(model, state) -> np.ndarray:
     v0 = state.particle_v.numpy().copy()
     wp.launch(kint.integrate_second_half, model.particle_count,
               inputs=[model.particle_type, model.particle_mass, model.particle_inertia, model.particle_replica,
-                      model.replica_body_force, model.replica_body_force_flip, model.box, state.particle_x,
+                      model.replica_active, model.replica_body_force, model.replica_body_force_flip, model.box, state.particle_x,
                       state.particle_f, state.particle_torque, DT],
               outputs=[state.particle_v, state.particle_omega])
     return (state.particle_v.numpy() - v0).astype(np.float64) * 2.0 * MASS / DT

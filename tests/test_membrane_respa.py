@@ -63,7 +63,7 @@ def step(sim, cells, call_substep=True):
     n = m.particle_count
     cells.save_positions(sim)
     wp.launch(kint.integrate_first_half, n,
-              inputs=[m.particle_type, m.particle_mass, m.particle_inertia, m.particle_replica, m.replica_body_force,
+              inputs=[m.particle_type, m.particle_mass, m.particle_inertia, m.particle_replica, m.replica_active, m.replica_body_force,
                       m.replica_body_force_flip, m.box, s.particle_f, s.particle_torque, p.dt],
               outputs=[s.particle_x, s.particle_v, s.particle_omega])
     if call_substep:
@@ -72,7 +72,7 @@ def step(sim, cells, call_substep=True):
     s.particle_f.zero_()  # the fluid force pass would write the slow forces here
     cells.add_membrane_forces(sim)
     wp.launch(kint.integrate_second_half, n,
-              inputs=[m.particle_type, m.particle_mass, m.particle_inertia, m.particle_replica, m.replica_body_force,
+              inputs=[m.particle_type, m.particle_mass, m.particle_inertia, m.particle_replica, m.replica_active, m.replica_body_force,
                       m.replica_body_force_flip, m.box, s.particle_x, s.particle_f, s.particle_torque, p.dt],
               outputs=[s.particle_v, s.particle_omega])
     cells.recentre(sim)

@@ -196,6 +196,14 @@ class Batch:
     def replica_count(self) -> int:
         return len(self.runs)
 
+    def freeze(self, r: int):
+        """Stop advancing replica r (decided): its particles are no longer integrated, bounced or
+        given forces, so the batch's step costs less; the others are unchanged, bit for bit
+        (``Model.replica_active``; host write, between ``Simulation.run`` calls)."""
+        active = self.sim.model.replica_active.numpy()
+        active[r] = 0
+        self.sim.model.replica_active.assign(active)
+
     def checkpoint_arrays(self) -> dict:
         """Host copies of everything a bit-exact resume needs (``driver.checkpoint_arrays``)."""
         from .driver import checkpoint_arrays
@@ -236,9 +244,8 @@ class BatchResult:
 
 def run_batch(batch: Batch, max_steps: int, report_steps: int, log=print) -> BatchResult:
     """Advance the batch in blocks of ``report_steps`` until every replica has a verdict
-    (``analysis.dld_cell.verdict``, the run job's rule) or ``max_steps``. A decided replica keeps
-    running with the others (its verdict is frozen at the step it was decided): a batch is one set
-    of launches, and freezing one replica's particles would change nothing of the others."""
+    (``analysis.dld_cell.verdict``, the run job's rule) or ``max_steps``. A decided replica is
+    frozen (``Batch.freeze``): the launches stay one set, its threads return at once."""
     from .analysis.dld_cell import verdict
 
     sim, R = batch.sim, batch.replica_count
@@ -265,11 +272,12 @@ def run_batch(batch: Batch, max_steps: int, report_steps: int, log=print) -> Bat
                                   run.scene.run.rows)
             if verdicts[r].decided:
                 decided_at[r] = steps
+                batch.freeze(r)
         done = sum(1 for v in verdicts if v is not None and v.decided)
         log(f"  step {steps}: {done}/{R} replicas decided, "
             f"{steps / max(time.perf_counter() - start, 1e-9):.0f} steps/s")
-    if not np.all(np.isfinite(sim.state.particle_x.numpy())):
-        raise RuntimeError(f"a non-finite position in the batch by step {steps}")
+    if not np.all(np.isfinite(sim.state.particle_x[batch.vertex_offset:].numpy())):
+        raise RuntimeError(f"a non-finite membrane position in the batch by step {steps}")
     return BatchResult([np.asarray(t) for t in tracks], verdicts, steps, time.perf_counter() - start, decided_at)
 
 

@@ -206,13 +206,15 @@ class CellsInFluid:
         n, h, off = self.substeps, self.dt / self.substeps, self.vertex_offset
         buffers = [(s.particle_x, off), (self._x_inner, 0)]
         cur = (n - 1) % 2  # the last inner drift must land in particle_x
-        wp.launch(membrane_first_drift, mem.vertex_count, inputs=[self.x_old, s.particle_v, off, h],
+        wp.launch(membrane_first_drift, mem.vertex_count,
+                  inputs=[self.x_old, s.particle_v, m.particle_replica, m.replica_active, off, h],
                   outputs=[buffers[cur][0], buffers[cur][1]], device=self.device)
         for _ in range(n - 1):
             x_in, in_off = buffers[cur]
             mem.compute_area_volume(x_in, in_off)
             wp.launch(membrane_kick_drift, mem.vertex_count,
-                      inputs=[x_in, in_off, off, m.particle_mass, *mem._topology(), h],
+                      inputs=[x_in, in_off, off, m.particle_mass, m.particle_replica, m.replica_active,
+                              *mem._topology(), h],
                       outputs=[s.particle_v, buffers[1 - cur][0], buffers[1 - cur][1]], device=self.device)
             cur = 1 - cur
         self._substepped = True
@@ -225,7 +227,7 @@ class CellsInFluid:
         m, s = sim.model, sim.state
         self.bounce.measure(self.x_old, s.particle_x, self.membrane.cell_area, self.membrane.cell_volume)
         self.bounce.bounce(m.particle_type, m.particle_replica, m.particle_mass, self.x_old, s.particle_x,
-                           s.particle_v, self.dt, sim.neighbours, measured=True)
+                           s.particle_v, self.dt, sim.neighbours, measured=True, replica_active=m.replica_active)
 
     def add_membrane_forces(self, sim):
         """All membrane terms in one launch; A and V from this step's per-cell pass (``bounce_fluid``;

@@ -18,7 +18,7 @@ MODEL_PARTICLE_ARRAYS = ("particle_type", "particle_mass", "particle_inertia", "
                          "particle_id")
 # what a run changes in the Model: the particle arrays (permuted into cell order at rebuilds) and the
 # body force (its y component is the lateral drive's controller output)
-MODEL_MUTABLE_ARRAYS = MODEL_PARTICLE_ARRAYS + ("replica_body_force",)
+MODEL_MUTABLE_ARRAYS = MODEL_PARTICLE_ARRAYS + ("replica_body_force", "replica_active")
 STATE_PARTICLE_ARRAYS = ("particle_x", "particle_v", "particle_omega", "particle_f", "particle_torque",
                          "particle_density")
 
@@ -39,6 +39,8 @@ class Model:
         replica_body_force: vec3 [replica_count], constant body force per particle [k_BT/µm].
         replica_body_force_flip: int32 [replica_count], 1: force reversed for y ≥ Ly/2 (reverse
             Poiseuille drive), 0: uniform.
+        replica_active: int32 [replica_count], 1; 0 freezes a replica (a batch's decided one): its
+            particles are no longer integrated, bounced or given forces.
         replica_shifts: (Δλ [µm],) per replica when they differ (a batch; ``box.replica_shift`` on the
             device), else empty: every replica has ``box_shift``.
     """
@@ -54,7 +56,13 @@ class Model:
     particle_id: wp.array
     replica_body_force: wp.array
     replica_body_force_flip: wp.array
+    replica_active: wp.array = None
     replica_shifts: tuple = ()
+
+    def __post_init__(self):
+        if self.replica_active is None:
+            self.replica_active = wp.ones(self.replica_body_force.shape[0], dtype=wp.int32,
+                                          device=self.replica_body_force.device)
 
     def shift_of(self, replica: int) -> float:
         """Row shift Δλ [µm] of one replica (a batch's replicas may differ in it)."""

@@ -128,7 +128,7 @@ class Simulation:
             self.cells.save_positions(self)
         wp.launch(kint.integrate_first_half, n,
                   inputs=[m.particle_type, m.particle_mass, m.particle_inertia, m.particle_replica,
-                          m.replica_body_force, m.replica_body_force_flip, m.box, s.particle_f,
+                          m.replica_active, m.replica_body_force, m.replica_body_force_flip, m.box, s.particle_f,
                           s.particle_torque, p.dt],
                   outputs=[s.particle_x, s.particle_v, s.particle_omega], device=self.device)
         if self.cells is not None:
@@ -146,7 +146,7 @@ class Simulation:
             self.cells.add_membrane_forces(self)
         wp.launch(kint.integrate_second_half, n,
                   inputs=[m.particle_type, m.particle_mass, m.particle_inertia, m.particle_replica,
-                          m.replica_body_force, m.replica_body_force_flip, m.box, s.particle_x,
+                          m.replica_active, m.replica_body_force, m.replica_body_force_flip, m.box, s.particle_x,
                           s.particle_f, s.particle_torque, p.dt],
                   outputs=[s.particle_v, s.particle_omega], device=self.device)
         if self.walls is not None:
@@ -183,12 +183,12 @@ class Simulation:
         n = m.particle_count
         wall_pressure = self.walls.wall_pressure_term if self.walls is not None else self._no_wall_pressure
         wp.launch(self._density_kernel, n,
-                  inputs=[s.particle_x, m.particle_type, m.particle_replica, wall_pressure, m.box,
+                  inputs=[s.particle_x, m.particle_type, m.particle_replica, m.replica_active, wall_pressure, m.box,
                           self.membrane_first, KERNEL_KINDS[p.kernel], p.cutoff,
                           self.replica_density_ref, p.p0, p.alpha, p.b, nb.index, nb.count],
                   outputs=[s.particle_density, self.pressure_terms], device=self.device)
         wp.launch(self._force_kernel, n,
-                  inputs=[s.particle_x, s.particle_v, s.particle_omega, m.particle_id, m.particle_type, m.particle_replica, self.replica_seed,
+                  inputs=[s.particle_x, s.particle_v, s.particle_omega, m.particle_id, m.particle_type, m.particle_replica, self.replica_seed, m.replica_active,
                           self.pressure_terms, m.box, self.coefficients, self.membrane_first, self._coupling,
                           s.step_counter, nb.index, nb.count],
                   outputs=[s.particle_f, s.particle_torque], device=self.device)

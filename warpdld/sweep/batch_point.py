@@ -6,7 +6,7 @@ its track and its vertices its frames (the run job's report steps), and the run 
 is applied; a replica that is
 decided (or reaches its run.steps / run.time_s) gets its ``done.json`` at once, with the summary the
 run job would store (``driver._cell_analysis`` over its frames, the derived numbers of its run
-alone), and runs on with the others until the last one is decided. The batch checkpoints to
+alone), and is frozen (``Batch.freeze``: no longer advanced) while the others run on. The batch checkpoints to
 ``BATCH_DIR/checkpoint.ckpt`` every ``run.checkpoint_interval`` steps and when stopped (SIGINT,
 SIGTERM: exit 128 + signal); started again with the same points it resumes bit-exactly, the points
 already done staying done. Every point's lock is held while the process runs. Exit status: 0 all
@@ -115,6 +115,9 @@ def run_batch_points(batch_dir: str, point_dirs: list[str], device: str, flow_ca
                 a[f"replica{r}/frame_steps"] = np.asarray(frame_steps[r], np.int64)
             save_checkpoint(ckpt, a, {"points": names, "step": sim.step_count})
 
+        for r in range(R):  # points done before (a crash between a done marker and a checkpoint)
+            if finished[r]:
+                batch.freeze(r)
         if not resumed:  # the run job's track starts at step 0, its frames at the first report
             x0 = batch.cells.unwrapped_vertices(sim)
             for r in range(R):
@@ -136,8 +139,9 @@ def run_batch_points(batch_dir: str, point_dirs: list[str], device: str, flow_ca
                     if v.decided or (limits[r] is not None and s >= limits[r]):
                         _finish(d, batch, r, tracks, frames, frame_steps, v, t0, dev, resumed, names)
                         finished[r] = True
+                        batch.freeze(r)
                         stage(f"{os.path.basename(d)}: {v.mode or '-'} after {v.rows} rows at step {s}")
-                if not np.all(np.isfinite(sim.state.particle_x.numpy()[batch.vertex_offset:])):
+                if not np.all(np.isfinite(sim.state.particle_x[batch.vertex_offset:].numpy())):
                     raise RuntimeError(f"a non-finite membrane position by step {s}")
                 rate = (s - start_step) / max(time.perf_counter() - start, 1e-9)
                 print(f"step {s}: {sum(finished)}/{R} done, {rate:.0f} steps/s", flush=True)
