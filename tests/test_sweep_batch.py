@@ -80,6 +80,8 @@ def test_killed_batch_resumes_to_the_same_summaries(sweep_file, unbatched, tmp_p
     out = proc.communicate(timeout=600)[0].decode()
     assert proc.returncode == 128 + signal.SIGTERM, out[-2000:]
     assert not _summaries_done(workspace), "the batch finished before the signal: nothing resumed"
+    assert main(["sweep", "status", str(workspace)]) == 0  # the status table reads the batch's state
+    assert {ws.point_state(d) for d in ws.point_dirs(str(workspace))} == {"interrupted"}
     log = next(batches.glob("*/log.txt")).read_text()
     assert "checkpoint written" in log
     assert main(["sweep", sweep_file, "--workspace", str(workspace), "--device", "cpu", "--workers", "1",

@@ -144,7 +144,7 @@ def run_batch_points(batch_dir: str, point_dirs: list[str], device: str, flow_ca
                 if not np.all(np.isfinite(sim.state.particle_x[batch.vertex_offset:].numpy())):
                     raise RuntimeError(f"a non-finite membrane position by step {s}")
                 rate = (s - start_step) / max(time.perf_counter() - start, 1e-9)
-                print(f"step {s}: {sum(finished)}/{R} done, {rate:.0f} steps/s", flush=True)
+                print(f"step {s}  {sum(finished)}/{R} replicas done, {rate:.0f} steps/s", flush=True)
                 if s % ck_every < interval or stop.signal is not None:
                     checkpoint()
                 if stop.signal is not None:
@@ -189,6 +189,8 @@ def main(argv: list[str] | None = None) -> int:
         for d in pending:
             if os.path.exists(os.path.join(d, ws.FAILED_FILE)):
                 os.remove(os.path.join(d, ws.FAILED_FILE))  # a retry
+            ws.write_json(os.path.join(d, ws.BATCH_FILE), {"batch_dir": os.path.abspath(args.batch_dir),
+                                                           "points": [os.path.basename(p) for p in args.point_dirs]})
         print(f"warpdld sweep batch {args.batch_dir}: {len(args.point_dirs)} points on {args.device} "
               f"(pid {os.getpid()})", flush=True)
         return run_batch_points(args.batch_dir, args.point_dirs, args.device, args.flow_cache)

@@ -27,6 +27,7 @@ from ..errors import InputError
 SCENE_FILE, POINT_FILE, OUT_DIR, LOG_FILE = "scene.toml", "point.json", "out", "log.txt"
 DONE_FILE, FAILED_FILE, LOCK_FILE, ATTEMPTS_FILE = "done.json", "failed.json", "lock", "attempts.jsonl"
 SWEEP_FILE, POINTS_DIR, FLOW_CACHE_DIR = "sweep.json", "points", "flow_cache"
+BATCH_FILE = "batch.json"  # in a point run by ``--batch``: {"batch_dir": ...}, where its checkpoint and log are
 STATES = ("done", "failed", "running", "interrupted", "pending")
 
 
@@ -122,7 +123,16 @@ def point_state(point_dir: str, locked_by_us: bool = False) -> str:
         return "failed"
     if os.path.exists(os.path.join(point_dir, OUT_DIR, "checkpoint.ckpt")):
         return "interrupted"
+    batch = _batch_dir(point_dir)
+    if batch and os.path.exists(os.path.join(batch, "checkpoint.ckpt")):
+        return "interrupted"
     return "pending"
+
+
+def _batch_dir(point_dir: str) -> str | None:
+    """The batch directory of a point run by ``--batch`` (None otherwise)."""
+    info = read_json(os.path.join(point_dir, BATCH_FILE))
+    return info.get("batch_dir") if info else None
 
 
 def prepare(sweep, workspace: str) -> list[str]:
@@ -184,8 +194,9 @@ def point_dirs(workspace: str) -> list[str]:
 
 def last_step(point_dir: str) -> str:
     """The progress of the point's latest attempt, e.g. '1200/5000', from the last 'step N/M' log line."""
+    log = os.path.join(_batch_dir(point_dir) or point_dir, LOG_FILE)
     try:
-        with open(os.path.join(point_dir, LOG_FILE), "rb") as fh:
+        with open(log, "rb") as fh:
             fh.seek(0, os.SEEK_END)
             fh.seek(max(0, fh.tell() - 8192))
             tail = fh.read().decode("utf-8", "replace").splitlines()
