@@ -17,6 +17,13 @@ from warpdld.rbc_mesh import load_rbc_mesh
 
 wp.config.log_level = wp.LOG_WARNING
 DEVICE = "cpu"
+
+
+def one_replica(n: int) -> wp.array:
+    """particle_replica of n particles of a single replica."""
+    return wp.zeros(n, dtype=wp.int32, device=DEVICE)
+
+
 OPEN_BOX = nb.make_box((1000.0, 1000.0, 1000.0), (False, False, False))
 
 
@@ -143,7 +150,8 @@ class System:
         self.x.assign(x.astype(np.float32))
         self.v.assign(v)
         if box is not None:
-            wp.launch(nb.wrap_positions, self.n_fluid, inputs=[box, wp.zeros(self.n_fluid, dtype=wp.int32, device=DEVICE), self.x[:self.n_fluid]], device=DEVICE)
+            wp.launch(nb.wrap_positions, self.n_fluid, inputs=[box, one_replica(self.n_fluid), self.x[:self.n_fluid]],
+                      device=DEVICE)
         x_before, v_before = self.x.numpy().copy(), self.v.numpy().copy()  # numpy() is a view on the CPU
         bounce.bounce(self.type, self.replica, self.mass, self.x_old, self.x, self.v, dt, neighbours)
         return x_before, v_before.astype(np.float64)

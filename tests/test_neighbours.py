@@ -11,6 +11,11 @@ from warpdld.validate.neighbours import _list_pairs, _reference_pairs
 DEVICE = "cpu"
 
 
+def one_replica(n: int) -> wp.array:
+    """particle_replica of n particles of a single replica."""
+    return wp.zeros(n, dtype=wp.int32, device=DEVICE)
+
+
 def _setup(n, L, periodic, shift, rc, skin, seed=3, capacity=0):
     rng = np.random.default_rng(seed)
     box = nb.make_box(L, periodic, shift)
@@ -58,14 +63,14 @@ def test_rebuild_criterion_half_skin():
     moved = x0 + d.astype(np.float32)
     moved[:, 2] = np.clip(moved[:, 2], 0.0, L[2] * 0.999)
     xm = wp.array(moved, dtype=wp.vec3, device=DEVICE)
-    wp.launch(nb.wrap_positions, len(moved), inputs=[box, wp.zeros(len(moved), dtype=wp.int32, device=DEVICE), xm], device=DEVICE)
+    wp.launch(nb.wrap_positions, len(moved), inputs=[box, one_replica(len(moved)), xm], device=DEVICE)
     assert not vl.needs_rebuild(xm)
     ref, _ = _reference_pairs(xm.numpy(), L, per, shift, rc)
     assert len(np.setdiff1d(ref, _list_pairs(vl))) == 0
     # one particle beyond skin/2 trips the flag
     moved[0] = x0[0] + np.array([0.51 * skin, 0.0, 0.0], np.float32)
     xm2 = wp.array(moved, dtype=wp.vec3, device=DEVICE)
-    wp.launch(nb.wrap_positions, len(moved), inputs=[box, wp.zeros(len(moved), dtype=wp.int32, device=DEVICE), xm2], device=DEVICE)
+    wp.launch(nb.wrap_positions, len(moved), inputs=[box, one_replica(len(moved)), xm2], device=DEVICE)
     assert vl.needs_rebuild(xm2)
 
 
@@ -73,7 +78,7 @@ def test_wrap_carries_row_shift_and_walls_get_no_list():
     box = nb.make_box((10.0, 8.0, 5.0), (True, True, False), 3.0)
     x = wp.array(np.array([[10.5, 1.0, 2.0], [-0.5, 7.5, 2.0], [4.0, 4.0, 2.0]], np.float32), dtype=wp.vec3,
                  device=DEVICE)
-    wp.launch(nb.wrap_positions, 3, inputs=[box, wp.zeros(3, dtype=wp.int32, device=DEVICE), x], device=DEVICE)
+    wp.launch(nb.wrap_positions, 3, inputs=[box, one_replica(3), x], device=DEVICE)
     got = x.numpy()
     # leaving through x = Lx re-enters at x - Lx with y - shift (wrapped); through x = 0, y + shift
     np.testing.assert_allclose(got[0], [0.5, (1.0 - 3.0) % 8.0, 2.0], atol=1e-5)
@@ -135,7 +140,7 @@ def test_wrap_just_below_zero_keeps_x_and_row_shift_consistent():
     box = nb.make_box((35.0, 35.0, 10.0), (True, True, False), 2.4)
     x = wp.array(np.array([[-1e-7, 20.0, 5.0], [-0.01, 20.0, 5.0], [35.0, 20.0, 5.0]], np.float32), dtype=wp.vec3,
                  device=DEVICE)
-    wp.launch(nb.wrap_positions, 3, inputs=[box, wp.zeros(3, dtype=wp.int32, device=DEVICE), x], device=DEVICE)
+    wp.launch(nb.wrap_positions, 3, inputs=[box, one_replica(3), x], device=DEVICE)
     got = x.numpy()
     for p in got:  # every image is within 1e-5 µm of a lattice translate of its start
         assert 0.0 <= p[0] < 35.0
@@ -151,7 +156,7 @@ def test_cell_sort_matches_numpy_and_is_in_index_order():
     pts[:20, 2] = -0.3  # wall layers outside a bounded axis fall into the edge cells
     box = nb.make_box(L, per, shift)
     x = wp.array(pts, dtype=wp.vec3, device=DEVICE)
-    rep = wp.zeros(900, dtype=wp.int32, device=DEVICE)
+    rep = one_replica(900)
     cells = nb.CellList(900, box, 1.2, 1, DEVICE)
     cells.sort(x, rep, 700)  # only the first 700 particles
     dims = np.array([cells.dims[a] for a in range(3)])

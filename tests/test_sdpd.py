@@ -175,11 +175,12 @@ def _launch_pair_passes(sim, density_kernel, force_kernel):
     n = m.particle_count
     out = [wp.zeros(n, dtype=float, device=DEVICE), wp.zeros(n, dtype=wp.vec2, device=DEVICE),
            wp.zeros(n, dtype=wp.vec3, device=DEVICE), wp.zeros(n, dtype=wp.vec3, device=DEVICE)]
-    wp.launch(density_kernel, n, inputs=[s.particle_x, m.particle_type, m.particle_replica, m.replica_active, sim._no_wall_pressure,
-                                         m.box, sim.membrane_first, KERNEL_KINDS[p.kernel], p.cutoff, sim.replica_density_ref,
-                                         p.p0, p.alpha, p.b, nb.index, nb.count], outputs=out[:2], device=DEVICE)
-    wp.launch(force_kernel, n, inputs=[s.particle_x, s.particle_v, s.particle_omega, m.particle_id, m.particle_type, m.particle_replica, sim.replica_seed, m.replica_active,
-                                       out[1], m.box, sim.coefficients, sim.membrane_first, sim._coupling,
+    wp.launch(density_kernel, n, inputs=[s.particle_x, m.particle_type, m.particle_replica, m.replica_active,
+                                         sim._no_wall_pressure, m.box, sim.membrane_first, KERNEL_KINDS[p.kernel],
+                                         p.cutoff, sim.replica_density_ref, p.p0, p.alpha, p.b, nb.index, nb.count],
+              outputs=out[:2], device=DEVICE)
+    wp.launch(force_kernel, n, inputs=[s.particle_x, s.particle_v, s.particle_omega, m.particle_id, m.particle_type,
+                                       m.particle_replica, sim.replica_seed, m.replica_active, out[1], m.box, sim.coefficients, sim.membrane_first, sim._coupling,
                                        s.step_counter, nb.index, nb.count], outputs=out[2:], device=DEVICE)
     return [a.numpy() for a in out]
 

@@ -188,8 +188,8 @@ class Simulation:
                           self.replica_density_ref, p.p0, p.alpha, p.b, nb.index, nb.count],
                   outputs=[s.particle_density, self.pressure_terms], device=self.device)
         wp.launch(self._force_kernel, n,
-                  inputs=[s.particle_x, s.particle_v, s.particle_omega, m.particle_id, m.particle_type, m.particle_replica, self.replica_seed, m.replica_active,
-                          self.pressure_terms, m.box, self.coefficients, self.membrane_first, self._coupling,
+                  inputs=[s.particle_x, s.particle_v, s.particle_omega, m.particle_id, m.particle_type,
+                          m.particle_replica, self.replica_seed, m.replica_active, self.pressure_terms, m.box, self.coefficients, self.membrane_first, self._coupling,
                           s.step_counter, nb.index, nb.count],
                   outputs=[s.particle_f, s.particle_torque], device=self.device)
 
@@ -205,7 +205,8 @@ class Simulation:
         membrane vertices) are present."""
         if self._x_wrapped is None:
             return self.state.particle_x
-        wp.launch(wrapped_copy, self.model.particle_count, inputs=[self.state.particle_x, self.model.particle_replica, self.model.box],
+        wp.launch(wrapped_copy, self.model.particle_count,
+                  inputs=[self.state.particle_x, self.model.particle_replica, self.model.box],
                   outputs=[self._x_wrapped], device=self.device)
         return self._x_wrapped
 
