@@ -415,9 +415,6 @@ def set_int(value: int, a: wp.array(dtype=wp.int32)):
     a[wp.tid()] = value
 
 
-@wp.kernel
-def zero_int(a: wp.array(dtype=wp.int32)):
-    a[wp.tid()] = 0
 
 
 class CellList:
@@ -450,7 +447,7 @@ class CellList:
     def sort(self, x: wp.array, particle_replica: wp.array, count: int):
         """Sort particles 0..count-1 (positions x wrapped into the box) into their cells."""
         dev = self.device
-        wp.launch(zero_int, self.cell_total, inputs=[self.cell_count], device=dev)
+        wp.launch(set_int, self.cell_total, inputs=[0, self.cell_count], device=dev)
         wp.launch(assign_cells, count, inputs=[x, particle_replica, self.cell_size, self.dims],
                   outputs=[self.particle_cell, self.cell_count], device=dev)
         wp.launch(sum_chunks, self.chunks, inputs=[self.cell_count, self.CHUNK], outputs=[self.chunk_sum],

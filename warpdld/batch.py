@@ -242,15 +242,23 @@ class BatchResult:
     decided_at_step: list
 
 
+def replica_verdict(run: ReplicaRun, track: np.ndarray):
+    """The run job's verdict (``analysis.dld_cell.verdict``) of one replica from its centroid track
+    [n, 3] (time [s], x, y [µm]): its run.rows (0: 2n) and its run.verdict (the early zigzag rule)."""
+    from .analysis.dld_cell import default_rows, verdict
+
+    g = run.scene.geometry
+    target = run.scene.run.rows or default_rows(g.spacing_um, g.row_shift_um)
+    return verdict(track[:, 1], track[:, 2], run.meta["geometry"].post_centre_um, g.spacing_um, g.row_shift_um,
+                   target, zigzag_periods=1 if run.scene.run.verdict else 0)
+
+
 def run_batch(batch: Batch, max_steps: int, report_steps: int, log=print) -> BatchResult:
     """Advance the batch in blocks of ``report_steps`` until every replica has a verdict
     (``analysis.dld_cell.verdict``, the run job's rule) or ``max_steps``. A decided replica is
     frozen (``Batch.freeze``): the launches stay one set, its threads return at once."""
-    from .analysis.dld_cell import verdict
-
     sim, R = batch.sim, batch.replica_count
     dt_s = batch.runs[0].meta["params"].dt * batch.runs[0].meta["units"].time_s
-    geometry = batch.runs[0].meta["geometry"]
     c = batch.centroids()
     tracks = [[(0.0, c[r, 0], c[r, 1])] for r in range(R)]
     verdicts = [None] * R
@@ -266,10 +274,7 @@ def run_batch(batch: Batch, max_steps: int, report_steps: int, log=print) -> Bat
             if verdicts[r] is not None and verdicts[r].decided:
                 continue
             tracks[r].append((steps * dt_s, c[r, 0], c[r, 1]))
-            t = np.asarray(tracks[r])
-            g = run.scene.geometry
-            verdicts[r] = verdict(t[:, 1], t[:, 2], geometry.post_centre_um, g.spacing_um, g.row_shift_um,
-                                  run.scene.run.rows)
+            verdicts[r] = replica_verdict(run, np.asarray(tracks[r]))
             if verdicts[r].decided:
                 decided_at[r] = steps
                 batch.freeze(r)

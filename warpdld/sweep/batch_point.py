@@ -51,8 +51,7 @@ def _finish(point_dir: str, batch, r: int, tracks, frames, frame_steps, decision
 
 def run_batch_points(batch_dir: str, point_dirs: list[str], device: str, flow_cache: str | None) -> int:
     """Run (or resume) the points of one batch; see the module docstring."""
-    from ..analysis.dld_cell import default_rows, verdict
-    from ..batch import Batch, build_replica
+    from ..batch import Batch, build_replica, replica_verdict
     from ..cli import _init_warp, resolve_device
     from ..driver import _Stop, run_length
     from ..errors import InputError
@@ -80,9 +79,7 @@ def run_batch_points(batch_dir: str, point_dirs: list[str], device: str, flow_ca
         sim, R = batch.sim, batch.replica_count
         dt_s = runs[0].meta["params"].dt * runs[0].meta["units"].time_s
         interval, ck_every = scenes[0].output.interval, max(1, scenes[0].run.checkpoint_interval)
-        geometry = runs[0].meta["geometry"]
         limits = [run_length(s, dt_s) for s in scenes]
-        targets = [s.run.rows or default_rows(s.geometry.spacing_um, s.geometry.row_shift_um) for s in scenes]
         tracks = [[] for _ in range(R)]
         frames = [[] for _ in range(R)]
         frame_steps = [[] for _ in range(R)]
@@ -100,6 +97,8 @@ def run_batch_points(batch_dir: str, point_dirs: list[str], device: str, flow_ca
 
         def record(step: int):
             x = batch.cells.unwrapped_vertices(sim)
+            if not np.all(np.isfinite(x)):
+                raise RuntimeError(f"a non-finite membrane position by step {step}")
             for r in range(R):
                 if not finished[r]:
                     tracks[r].append([step * dt_s, *x[r].mean(axis=0)[:2]])
@@ -132,17 +131,12 @@ def run_batch_points(batch_dir: str, point_dirs: list[str], device: str, flow_ca
                 for r, (run, d) in enumerate(zip(runs, point_dirs)):
                     if finished[r]:
                         continue
-                    t = np.asarray(tracks[r])
-                    g = run.scene.geometry
-                    v = verdict(t[:, 1], t[:, 2], geometry.post_centre_um, g.spacing_um, g.row_shift_um, targets[r],
-                                zigzag_periods=1 if run.scene.run.verdict else 0)
+                    v = replica_verdict(run, np.asarray(tracks[r]))
                     if v.decided or (limits[r] is not None and s >= limits[r]):
                         _finish(d, batch, r, tracks, frames, frame_steps, v, t0, dev, resumed, names)
                         finished[r] = True
                         batch.freeze(r)
                         stage(f"{os.path.basename(d)}: {v.mode or '-'} after {v.rows} rows at step {s}")
-                if not np.all(np.isfinite(sim.state.particle_x[batch.vertex_offset:].numpy())):
-                    raise RuntimeError(f"a non-finite membrane position by step {s}")
                 rate = (s - start_step) / max(time.perf_counter() - start, 1e-9)
                 print(f"step {s}  {sum(finished)}/{R} replicas done, {rate:.0f} steps/s", flush=True)
                 if s % ck_every < interval or stop.signal is not None:

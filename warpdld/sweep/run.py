@@ -37,41 +37,15 @@ _children: set[subprocess.Popen] = set()
 _children_lock = threading.Lock()
 
 
-def launch_point(point_dir: str, device: str, flow_cache: str | None) -> dict:
-    """Run one point in its own process (output appended to its log.txt) and wait for it.
-
-    Returns ``{"point", "rc", "state"}``. A process killed by a signal that left no marker (a crash,
-    the OOM killer) is recorded as failed here."""
-    cmd = [sys.executable, "-m", "warpdld.sweep.point", point_dir, "--device", device]
+def _run_process(args: list[str], device: str, flow_cache: str | None, log_dir: str, point_dirs: list[str],
+                 what: str) -> list[dict]:
+    """Run ``python -m ARGS --device DEVICE [--flow-cache C]`` (output appended to log_dir's log.txt),
+    wait for it, and return one ``{"point", "rc", "state"}`` per point it ran. A process killed by a
+    signal that left a point without a marker (a crash, the OOM killer) is recorded as failed here."""
+    cmd = [sys.executable, "-m", *args, "--device", device]
     if flow_cache:
         cmd += ["--flow-cache", flow_cache]
-    with open(os.path.join(point_dir, ws.LOG_FILE), "ab") as log:
-        proc = subprocess.Popen(cmd, stdout=log, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL,
-                                env=dict(os.environ, PYTHONUNBUFFERED="1"))
-        with _children_lock:
-            _children.add(proc)
-        try:
-            rc = proc.wait()
-        finally:
-            with _children_lock:
-                _children.discard(proc)
-    state = ws.point_state(point_dir)
-    # SIGINT/SIGTERM before the run's own handler was set: interrupted, not failed
-    if rc < 0 and -rc not in (signal.SIGINT, signal.SIGTERM) and state not in ("done", "failed"):
-        ws.write_failed(point_dir, f"the point's process died by signal {-rc}", "crash")
-        state = "failed"
-    return {"point": os.path.basename(point_dir), "rc": rc, "state": state}
-
-
-def launch_batch(batch: tuple[str, list[str]], device: str, flow_cache: str | None) -> list[dict]:
-    """Run the points of one batch in one process (``warpdld.sweep.batch_point``, output appended to
-    the batch's log.txt) and wait for it. Returns one ``{"point", "rc", "state"}`` per point."""
-    batch_dir, point_dirs = batch
-    os.makedirs(batch_dir, exist_ok=True)
-    cmd = [sys.executable, "-m", "warpdld.sweep.batch_point", batch_dir, *point_dirs, "--device", device]
-    if flow_cache:
-        cmd += ["--flow-cache", flow_cache]
-    with open(os.path.join(batch_dir, ws.LOG_FILE), "ab") as log:
+    with open(os.path.join(log_dir, ws.LOG_FILE), "ab") as log:
         proc = subprocess.Popen(cmd, stdout=log, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL,
                                 env=dict(os.environ, PYTHONUNBUFFERED="1"))
         with _children_lock:
@@ -84,11 +58,27 @@ def launch_batch(batch: tuple[str, list[str]], device: str, flow_cache: str | No
     out = []
     for d in point_dirs:
         state = ws.point_state(d)
+        # SIGINT/SIGTERM before the run's own handler was set: interrupted, not failed
         if rc < 0 and -rc not in (signal.SIGINT, signal.SIGTERM) and state not in ("done", "failed"):
-            ws.write_failed(d, f"the batch's process died by signal {-rc}", "crash")
+            ws.write_failed(d, f"the {what}'s process died by signal {-rc}", "crash")
             state = "failed"
         out.append({"point": os.path.basename(d), "rc": rc, "state": state})
     return out
+
+
+def launch_point(point_dir: str, device: str, flow_cache: str | None) -> dict:
+    """Run one point in its own process (output appended to its log.txt) and wait for it.
+    Returns ``{"point", "rc", "state"}``."""
+    return _run_process(["warpdld.sweep.point", point_dir], device, flow_cache, point_dir, [point_dir], "point")[0]
+
+
+def launch_batch(batch: tuple[str, list[str]], device: str, flow_cache: str | None) -> list[dict]:
+    """Run the points of one batch in one process (``warpdld.sweep.batch_point``, output appended to
+    the batch's log.txt) and wait for it. Returns one ``{"point", "rc", "state"}`` per point."""
+    batch_dir, point_dirs = batch
+    os.makedirs(batch_dir, exist_ok=True)
+    return _run_process(["warpdld.sweep.batch_point", batch_dir, *point_dirs], device, flow_cache, batch_dir,
+                        point_dirs, "batch")
 
 
 def batch_key(scene) -> str:
@@ -256,35 +246,31 @@ def run_sweep(sweep, workspace: str, *, executor: str = "local", device: str | N
         if batch > 1:  # batches: each process develops (or loads) the pre-runs of its row shifts itself
             chosen = [(p.scene, d) for p, d in zip(sweep.points, dirs) if d in todo]
             for item in batches(chosen, batch, workspace):
-                running[pool.submit(launch_batch, item, cache)] = (None, item[0])
+                running[pool.submit(launch_batch, item, cache)] = (None, item[1])
             groups = {}
         for key, members in groups.items():  # one per flow group first (all, if its flow is cached)
             first = members if key in done_groups else members[:1]
             for d in first:
-                running[pool.submit(launch_point, d, cache)] = (key, d)
+                running[pool.submit(launch_point, d, cache)] = (key, [d])
             groups[key] = [d for d in members if d not in first]
         while running:
             finished, _ = pool.wait_any(list(running))
             for fut in finished:
-                key, d = running.pop(fut)
+                key, members = running.pop(fut)
                 try:
                     results = fut.result()
                 except Exception as e:  # noqa: BLE001 (a lost Dask worker, say: record, go on)
-                    members = [d] if key is not None else next(b for b in batches(
-                        [(p.scene, x) for p, x in zip(sweep.points, dirs) if x in todo], batch, workspace)
-                        if b[0] == d)[1]
                     results = []
                     for m in members:
                         ws.write_failed(m, f"{type(e).__name__}: {e}", "executor")
                         results.append({"point": os.path.basename(m), "rc": None, "state": "failed"})
-                for result in results if isinstance(results, list) else [results]:
+                for d, result in zip(members, results if isinstance(results, list) else [results]):
                     ended += 1
                     failed += result["state"] == "failed"
-                    point_dir = os.path.join(workspace, ws.POINTS_DIR, result["point"])
-                    echo(f"[{ended}/{len(todo)}] {result['point']}: {_describe(point_dir, result['state'])}")
+                    echo(f"[{ended}/{len(todo)}] {result['point']}: {_describe(d, result['state'])}")
                 if not stopped and key is not None:
                     for follower in groups.pop(key, []):
-                        running[pool.submit(launch_point, follower, cache)] = (key, follower)
+                        running[pool.submit(launch_point, follower, cache)] = (key, [follower])
     finally:
         for s, h in old.items():
             signal.signal(s, h)
