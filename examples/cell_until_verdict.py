@@ -35,8 +35,8 @@ def main():
     scene = warpdld.load_scene("default" if args.quick else args.scene, QUICK if args.quick else [])
     model, state, walls, meta = warpdld.build(scene, args.device, initial_flow=True)
     cells = meta["cells"]
-    sim = warpdld.Simulation(model, state, meta["params"], device=args.device, seed=scene.run.seed, cells=cells)
-    sim.walls = walls
+    sim = warpdld.Simulation(model, state, meta["params"], device=args.device, seed=scene.run.seed, walls=walls,
+                             cells=cells)
     g = scene.geometry
     post = meta["geometry"].post_centre_um
     dt_s = meta["params"].dt * meta["units"].time_s

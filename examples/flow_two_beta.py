@@ -29,12 +29,13 @@ def main():
 
     scene = warpdld.load_scene("default", QUICK if args.quick else ["geometry.row_shift_um=2.4"])
     model, state, walls, meta = warpdld.build(scene, args.device, initial_flow=True)
-    sim = warpdld.Simulation(model, state, meta["params"], device=args.device, seed=scene.run.seed)
-    sim.walls = walls  # walls, reflections and the drive join the step
+    # walls, reflections and the drive join the step
+    sim = warpdld.Simulation(model, state, meta["params"], device=args.device, seed=scene.run.seed, walls=walls)
     viscous = int(meta["report"]["steps_per_viscous_time_G2_over_nu"])
     develop = args.develop or 2 * viscous
     sample = args.sample or develop
-    gap = walls.gap_sampler(10, start_step=develop)  # sampled inside Simulation.step from then on
+    gap = walls.gap_sampler(10, start_step=develop)
+    sim.add_sampler("gap", gap)  # sampled inside Simulation.step from step `develop` on
     sim.run(develop + sample)
 
     g = scene.geometry

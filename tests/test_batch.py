@@ -42,8 +42,7 @@ def alone(flows):
     for point in POINTS:
         run = build_replica(scene(*point), DEVICE, flows, log=lambda m: None)
         sim = Simulation(run.model, run.state, run.meta["params"], device=DEVICE, seed=run.scene.run.seed,
-                         cells=run.meta["cells"])
-        sim.walls = run.walls
+                         cells=run.meta["cells"], walls=run.walls)
         sim.run(STEPS)
         out.append(sim)
     return out

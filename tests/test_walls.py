@@ -101,8 +101,7 @@ def _lateral_run(plates_build, control: bool, steps: int):
     state.particle_v.assign(v)
     walls = Walls(meta["geometry"], params, 1, meta["body_force"], meta["mean_velocity_estimate"], control,
                   _settings(meta), "cpu")
-    sim = Simulation(model, state, params, device="cpu", seed=3, cell_reorder=False)  # keeps `start` valid
-    sim.walls = walls
+    sim = Simulation(model, state, params, device="cpu", seed=3, cell_reorder=False, walls=walls)  # keeps `start` valid
     sim.run(steps // 2)
     late = []  # the mean over the second half: one snapshot of 375 particles is ±0.05 of thermal noise
     for _ in range(10):
@@ -141,8 +140,7 @@ def test_same_seed_same_run(plates):
         state.assign(start)
         walls = Walls(meta["geometry"], meta["params"], 1, meta["body_force"], meta["mean_velocity_estimate"],
                       False, dataclasses.replace(_settings(meta), update_interval=20), "cpu")
-        sim = Simulation(model, state, meta["params"], device="cpu", seed=9, cell_reorder=False)
-        sim.walls = walls
+        sim = Simulation(model, state, meta["params"], device="cpu", seed=9, cell_reorder=False, walls=walls)
         sim.run(120)
         out.append((state.particle_x.numpy().copy(), walls.wall_shear_force.numpy().copy()))
     assert np.array_equal(out[0][0], out[1][0]) and np.array_equal(out[0][1], out[1][1])
@@ -216,8 +214,7 @@ def test_walls_carry_the_fluids_mean_pressure_term():
     settings = dataclasses.replace(_settings(meta), sample_interval=1, update_interval=10, match_wall_pressure=True)
     walls = Walls(meta["geometry"], meta["params"], 1, meta["body_force"], meta["mean_velocity_estimate"],
                   False, settings, "cpu")
-    sim = Simulation(model, state, meta["params"], device="cpu", seed=5, cell_reorder=False)
-    sim.walls = walls
+    sim = Simulation(model, state, meta["params"], device="cpu", seed=5, cell_reorder=False, walls=walls)
     types = model.particle_type.numpy()
     sim.step()
     while sim.state.step % 10 != 1:  # until the step just done was an update step (counter ≡ 0 mod 10)
@@ -248,8 +245,7 @@ def test_shear_drive_moves_the_plates_and_holds_the_couette_profile():
     top, bottom = (t == WALL) & (x[:, 2] > 2.5), (t == WALL) & (x[:, 2] < 2.5)
     assert np.all(v[top, 0] == np.float32(speed)) and np.all(v[bottom, 0] == np.float32(-speed))
     np.testing.assert_allclose(walls.surface_velocity.numpy()[:2, 0], [-speed, speed], rtol=1e-6)
-    sim = Simulation(model, state, meta["params"], device="cpu", seed=1)
-    sim.walls = walls
+    sim = Simulation(model, state, meta["params"], device="cpu", seed=1, walls=walls)
     sim.run(600)
     x, v, t = state.particle_x.numpy(), state.particle_v.numpy(), model.particle_type.numpy()
     fluid = t == FLUID_OUTER

@@ -39,14 +39,14 @@ def main(argv=None) -> int:
             return 2
     wp.config.quiet = True
     from warpdld.batch import Batch, ReplicaRun
-    from warpdld.driver import _build_run
+    from warpdld.builder import build_run
     from warpdld.scene import load_scene
     from tools.bench_scene import passages
 
     runs = []
     for seed in range(args.seeds):
         scene = load_scene(args.scene, [*args.overrides, f"run.seed={seed}"])
-        model, state, walls, meta = _build_run(scene, args.device, None, None)
+        model, state, walls, meta = build_run(scene, args.device)
         runs.append(ReplicaRun(scene, model, state, walls, meta, None))
     rows = []
     for R in args.replicas:

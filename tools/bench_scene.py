@@ -27,8 +27,8 @@ def bench(path: str, device: str, steps: int, warmup: int, overrides) -> dict:
 
     scene = load_scene(path, overrides)
     model, state, walls, meta = build(scene, device)
-    sim = Simulation(model, state, meta["params"], device=device, seed=scene.run.seed, cells=meta["cells"])
-    sim.walls = walls
+    sim = Simulation(model, state, meta["params"], device=device, seed=scene.run.seed, walls=walls,
+                     cells=meta["cells"])
     sim.run(warmup)
     wp.synchronize_device(device)
     builds = sim.neighbours.builds

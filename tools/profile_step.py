@@ -37,8 +37,8 @@ def main(argv=None) -> int:
         return 2
     scene = load_scene(args.scene, args.overrides)
     model, state, walls, meta = build(scene, args.device)
-    sim = Simulation(model, state, meta["params"], device=args.device, seed=scene.run.seed, cells=meta["cells"])
-    sim.walls = walls
+    sim = Simulation(model, state, meta["params"], device=args.device, seed=scene.run.seed, walls=walls,
+                     cells=meta["cells"])
     for _ in range(args.warmup):
         sim.step()
     wp.synchronize_device(args.device)

@@ -20,7 +20,7 @@ if not _os.path.isdir(_os.path.join(_here, "kernels")):
 _PUBLIC = {
     # scenes and the run job
     "load_scene": "scene", "scene_from_dict": "scene", "scene_to_dict": "scene", "build": "builder",
-    "Simulation": "simulation", "run_scene": "driver", "InputError": "errors",
+    "build_simulation": "builder", "Simulation": "simulation", "run_scene": "driver", "InputError": "errors",
     # diagnostics
     "FlowSampler": "walls", "flow_summary": "analysis.flow", "gap_profile": "analysis.flow",
     "first_stream_width": "analysis.flow", "inglis_critical_diameter": "analysis.flow",

@@ -36,6 +36,7 @@ from .errors import InputError
 from .model import MODEL_PARTICLE_ARRAYS, STATE_PARTICLE_ARRAYS, make_model, make_state
 from .kernels.neighbours import make_box
 from .kernels.particle_types import MEMBRANE
+from .walls import device_arrays
 
 
 #: Walls counters without a replica axis (diagnostics): the batch's is the replicas' sum
@@ -44,7 +45,7 @@ _SUMMED_COUNTERS = ("reflections", "_inside")
 
 @dataclasses.dataclass
 class ReplicaRun:
-    """One scene as built alone (``warpdld.driver._build_run``): what a batch is made of."""
+    """One scene's parts as built alone (``warpdld.builder.build_run``): what a batch is made of."""
 
     scene: object
     model: object
@@ -57,12 +58,12 @@ class ReplicaRun:
 def build_replica(scene, device, flow_cache: str | None = None, log=print) -> ReplicaRun:
     """The scene's fluid, walls and cell as its run alone starts them: the flow-only pre-run (loaded
     from ``flow_cache`` when developed before, so the replicas of one Δλ share it), then the cell."""
-    from .driver import _build_run
+    from .builder import build_run
     from .flow_prerun import develop_flow, needs_prerun
 
     dev = develop_flow(scene, device, flow_cache, log=log) if needs_prerun(scene) else None
     info = dev.info() if dev is not None else None
-    model, state, walls, meta = _build_run(scene, device, dev, info)
+    model, state, walls, meta = build_run(scene, device, dev, info)
     return ReplicaRun(scene, model, state, walls, meta, info)
 
 
@@ -154,7 +155,6 @@ class Batch:
         w0 = runs[0].walls
         walls = Walls(w0.geometry, runs[0].meta["params"], R, np.concatenate([r.walls.inverse_plant_gain for r in runs]),
                       1.0, w0.zero_lateral_flux, w0.settings, self.device, plate_speed=w0.plate_speed)
-        from .simulation import device_arrays
         for name, a in device_arrays(walls).items():
             alone = [host(getattr(r.walls, name)) for r in runs]
             alone_shape = getattr(w0, name).shape
@@ -188,8 +188,8 @@ class Batch:
                                       [r * edges_per_cell for r in range(R)])
         self.cells, self.walls = cells, walls
         self.sim = Simulation(model, state, params, device=self.device, seed=[r.scene.run.seed for r in runs],
-                              cells=cells, density_ref=[r.meta["params"].density_ref for r in runs])
-        self.sim.walls = walls
+                              walls=walls, cells=cells, meta=runs[0].meta,
+                              density_ref=[r.meta["params"].density_ref for r in runs])
         self.vertices_per_cell = c0.membrane.vertices_per_cell
 
     @property
@@ -203,21 +203,6 @@ class Batch:
         active = self.sim.model.replica_active.numpy()
         active[r] = 0
         self.sim.model.replica_active.assign(active)
-
-    def checkpoint_arrays(self) -> dict:
-        """Host copies of everything a bit-exact resume needs (``driver.checkpoint_arrays``)."""
-        from .driver import checkpoint_arrays
-
-        return checkpoint_arrays(self.sim, {})
-
-    def restore(self, arrays: dict):
-        """Put a ``checkpoint_arrays`` result back (into a batch built from the same scenes)."""
-        group = lambda p: {k[len(p) + 1:]: v for k, v in arrays.items() if k.startswith(p + "/")}  # noqa: E731
-        self.sim.load_state_dict({"state": group("state"), "model": group("model"), "seed": self.sim.seed,
-                                  "seeds": self.sim.seeds, "cells": group("cells"),
-                                  "neighbour_x_ref": arrays["neighbour_x_ref"]})
-        for k, v in group("walls").items():
-            getattr(self.walls, k).assign(v)
 
     def replica_particles(self, r: int) -> np.ndarray:
         """Batch particle indices of replica r, in the order of its run alone's arrays (fluid and

@@ -1,4 +1,5 @@
-"""Scene → Model, State, Walls: the fluid, the frozen wall particles and the drive of a scene.
+"""Scene → Model, State, Walls → Simulation: the fluid, the frozen wall particles, the drive and the
+cells of a scene, assembled into the one object a run talks to (:func:`build_simulation`).
 
 Wall and fluid particles are cut from one tiling of an equilibrated periodic SDPD block of the scene's
 fluid parameters (a random packing relaxed by SDPD: the fluid's Schmidt number is so high that a lattice
@@ -233,7 +234,7 @@ def build(scene, device, *, seed: int | None = None, settings: WallSettings | No
 
     Returns:
         (model, state, walls, meta): Model and State of ``warpdld.model``; a :class:`warpdld.walls.Walls`
-        to assign to ``Simulation.walls`` (None for ``box``); meta: dict with ``params``, ``units``,
+        to pass to ``Simulation(walls=...)`` (None for ``box``); meta: dict with ``params``, ``units``,
         ``report`` (from :func:`warpdld.fluid.choose_parameters`), ``geometry``, ``meshes`` (trimesh),
         ``body_force`` [k_BT/µm], ``body_force_pN``, ``mean_velocity_estimate`` [µm/τ], counts, and
         ``cells``: the :class:`warpdld.cells.CellsInFluid` to pass to ``Simulation(cells=...)`` (or None).
@@ -298,3 +299,60 @@ def build(scene, device, *, seed: int | None = None, settings: WallSettings | No
 
         model, state, meta["cells"] = add_cells(scene, model, state, meta, device)
     return model, state, walls, meta
+
+
+def build_run(scene, device, developed=None, flow_info=None):
+    """Model, State, Walls and meta of a run (as :func:`build`): the scene as built, or, after a
+    flow-only pre-run (``flow_info``, ``warpdld.flow_prerun.DevelopedFlow.info``), its developed fluid
+    (``developed``: the DevelopedFlow; None on resume, where the checkpoint holds the state) with the
+    cell appended, its moduli from the measured u_max."""
+    from .errors import RunError
+
+    if flow_info is None:
+        model, state, walls, meta = build(scene, device)
+        meta["requested_body_force"] = meta["body_force"]
+        return model, state, walls, meta
+    from .cells import add_cells
+    from .flow_prerun import flow_only_scene, load_into
+
+    model, state, walls, meta = build(flow_only_scene(scene), device, cells=False)
+    if developed is not None:
+        load_into(developed, model, state, walls)
+    meta["requested_body_force"] = meta["body_force"]
+    meta["body_force"] = float(flow_info["body_force"])
+    meta["body_force_pN"] = meta["body_force"] * meta["units"].force_N * 1e12
+    # the Ca rule's γ̇ = u_max/G with the pre-run's u_max ("captured from simulations without RBCs");
+    # warpdld.cells.cell_parameters reads u_max from flow.target_umax_um_s
+    if not flow_info["measured"]["u_max_um_s"] > 0.0:
+        raise RunError(f"the flow-only pre-run measured u_max = {flow_info['measured']['u_max_um_s']:.3g} µm/s: "
+                       "no flow to set the capillary number from (a longer flow.prerun_steps?)", exit_code=3)
+    measured = dataclasses.replace(scene, flow=dataclasses.replace(
+        scene.flow, target_umax_um_s=float(flow_info["measured"]["u_max_um_s"])))
+    model, state, meta["cells"] = add_cells(measured, model, state, meta, device)
+    return model, state, walls, meta
+
+
+def make_simulation(scene, device, model, state, walls, meta, *, developed: bool):
+    """The Simulation of :func:`build_run`'s parts, with the flow samplers that ``output.fields``
+    asks for (``sampler``: the whole cell; ``gap_sampler``: the DLD gap plane, for u_max and β),
+    averaging from ``output.flow_average_start_step`` (-1: at once after a pre-run, ``developed``,
+    else after two viscous times G²ρ/η, the flow's development)."""
+    from .flow_prerun import flow_sampler
+    from .simulation import Simulation
+
+    sim = Simulation(model, state, meta["params"], device=device, seed=scene.run.seed, walls=walls,
+                     cells=meta["cells"], meta=meta)
+    if walls is not None and "flow_field" in scene.output.fields:
+        start = scene.output.flow_average_start_step
+        if start < 0:
+            start = 0 if developed else int(2.0 * meta["report"]["steps_per_viscous_time_G2_over_nu"])
+        sim.add_sampler("sampler", flow_sampler(scene, walls, meta, start_step=start))
+        if scene.geometry.kind == "dld":
+            sim.add_sampler("gap_sampler", walls.gap_sampler(10, start_step=start))
+    return sim
+
+
+def build_simulation(scene, device, developed=None, flow_info=None):
+    """:func:`build_run` then :func:`make_simulation`: the scene's run as one object."""
+    model, state, walls, meta = build_run(scene, device, developed, flow_info)
+    return make_simulation(scene, device, model, state, walls, meta, developed=flow_info is not None)

@@ -232,19 +232,34 @@ class CellsInFluid:
     def add_membrane_forces(self, sim):
         """All membrane terms in one launch; A and V from this step's per-cell pass (``bounce_fluid``;
         the vertices have not moved since). With substeps the conservative part counts 1/n."""
+        self._membrane_forces(sim, measured=True)
+
+    def initial_forces(self, sim):
+        """The membrane terms of the state as it is (``Simulation``'s start, before the first half
+        kick), A and V measured here."""
+        self._membrane_forces(sim, measured=False)
+
+    def _membrane_forces(self, sim, measured: bool):
         s = sim.state
         viscous = (s.particle_v, self.dt, self.membrane_seed, s.step_counter, True) if self.viscous else None
-        self.membrane.eval_forces(s.particle_x, s.particle_f, measured=True, scale=1.0 / self.substeps,
+        self.membrane.eval_forces(s.particle_x, s.particle_f, measured=measured, scale=1.0 / self.substeps,
                                   viscous=viscous)
 
     def recentre(self, sim):
         self.bounce.recentre(sim.state.particle_x, measured=True)
 
-    # ---- state for block replays and checkpoints -------------------------------------------------
-    def mutable_arrays(self) -> dict:
-        """Device arrays that carry over between steps (besides the particle state): the bounce
-        counters and the cells' lattice offsets."""
+    # ---- checkpoints --------------------------------------------------------------------------------
+    def _carried(self) -> dict:
         return {"bounce_counters": self.bounce.counters, "cell_lattice_offset": self.bounce.cell_lattice_offset}
+
+    def state_dict(self) -> dict:
+        """Host copies of what carries over between steps besides the particle state: the bounce
+        counters and the cells' lattice offsets (their unwrapped positions)."""
+        return {k: a.numpy().copy() for k, a in self._carried().items()}
+
+    def load_state_dict(self, d: dict):
+        for k, a in self._carried().items():
+            a.assign(d[k])
 
     # ---- observables ------------------------------------------------------------------------------
     def unwrapped_vertices(self, sim) -> np.ndarray:

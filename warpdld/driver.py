@@ -210,39 +210,6 @@ class _Stop:
             signal.signal(s, h)
 
 
-def checkpoint_arrays(sim, samplers) -> dict:
-    """Host copies of every array a bit-exact resume needs (``Simulation.state_dict``, the walls and
-    the named samplers), keyed ``state/``, ``model/``, ``cells/``, ``walls/``, ``<sampler>/``."""
-    d = sim.state_dict()
-    arrays = {f"state/{k}": v for k, v in d["state"].items()}
-    arrays.update({f"model/{k}": v for k, v in d["model"].items()})
-    arrays.update({f"cells/{k}": v for k, v in d.get("cells", {}).items()})
-    arrays["neighbour_x_ref"] = d["neighbour_x_ref"]
-    for name, obj in {"walls": sim.walls, **samplers}.items():
-        if obj is not None:
-            arrays.update({f"{name}/{k}": v for k, v in _device_arrays(obj).items()})
-    return arrays
-
-
-def _restore(sim, samplers, arrays, seed):
-    group = lambda p: {k[len(p) + 1:]: v for k, v in arrays.items() if k.startswith(p + "/")}  # noqa: E731
-    sim.load_state_dict({"state": group("state"), "model": group("model"), "seed": seed,
-                         "cells": group("cells"), "neighbour_x_ref": arrays["neighbour_x_ref"]})
-    for name, obj in {"walls": sim.walls, **samplers}.items():
-        if obj is not None:
-            for k, v in group(name).items():
-                getattr(obj, k).assign(v)
-
-
-def _device_arrays(obj) -> dict:
-    """Host copies of every device array held by ``obj`` (walls, flow samplers): controllers, window
-    sums and counters alike, so that a resume continues mid-window exactly as the uninterrupted run
-    would."""
-    from .simulation import device_arrays
-
-    return {k: v.numpy().copy() for k, v in device_arrays(obj).items()}
-
-
 def _stats_row(sim, units, params, cell_vertices=None) -> dict:
     """Scalars of one report (host copies of the moving particles); ``cell_vertices`` [n, 3] µm: the
     cell's unwrapped vertices of this report (with a cell)."""
@@ -463,41 +430,10 @@ def _stage(text: str):
     print(f"  [{time.strftime('%H:%M:%S')}] {text}", flush=True)
 
 
-def _build_run(scene, device, dev, flow_info):
-    """Model, State, Walls and meta of the run: the scene as built, or with a pre-run the developed
-    fluid (``dev``; None on resume, where the checkpoint holds it) with the cell appended, its moduli
-    from the measured u_max."""
-    from .builder import build
-
-    if flow_info is None:
-        model, state, walls, meta = build(scene, device)
-        meta["requested_body_force"] = meta["body_force"]
-        return model, state, walls, meta
-    from .cells import add_cells
-    from .flow_prerun import flow_only_scene, load_into
-
-    model, state, walls, meta = build(flow_only_scene(scene), device, cells=False)
-    if dev is not None:
-        load_into(dev, model, state, walls)
-    meta["requested_body_force"] = meta["body_force"]
-    meta["body_force"] = float(flow_info["body_force"])
-    meta["body_force_pN"] = meta["body_force"] * meta["units"].force_N * 1e12
-    # the Ca rule's γ̇ = u_max/G with the pre-run's u_max ("captured from simulations without RBCs");
-    # warpdld.cells.cell_parameters reads u_max from flow.target_umax_um_s
-    if not flow_info["measured"]["u_max_um_s"] > 0.0:
-        raise RunError(f"the flow-only pre-run measured u_max = {flow_info['measured']['u_max_um_s']:.3g} µm/s: "
-                       "no flow to set the capillary number from (a longer flow.prerun_steps?)", exit_code=3)
-    measured = dataclasses.replace(scene, flow=dataclasses.replace(
-        scene.flow, target_umax_um_s=float(flow_info["measured"]["u_max_um_s"])))
-    _stage("placing the cell (relaxed shape) into the developed flow")
-    model, state, meta["cells"] = add_cells(measured, model, state, meta, device)
-    return model, state, walls, meta
-
-
 def _run_job(scene, out_dir, device, resume, flow_cache, log) -> int:
     from .analysis.dld_cell import default_rows, verdict
-    from .flow_prerun import develop_flow, flow_sampler, needs_prerun
-    from .simulation import Simulation
+    from .builder import build_run, make_simulation
+    from .flow_prerun import develop_flow, needs_prerun
 
     h5_path = os.path.join(out_dir, scene.output.h5_name)
     ckpt_path = os.path.join(out_dir, CHECKPOINT_NAME)
@@ -518,8 +454,9 @@ def _run_job(scene, out_dir, device, resume, flow_cache, log) -> int:
             _stage("flow-only pre-run: developing the flow without the cell (u_max, U_ave for Ca)")
             dev = develop_flow(scene, device, flow_cache, log=_stage)
             flow_info = dev.info()
-    _stage("building the fluid and walls" + (" and the cell" if scene.cells.count else ""))
-    model, state, walls, meta = _build_run(scene, device, dev, flow_info)
+    _stage("building the fluid and walls" + (" and the cell" if scene.cells.count else "")
+           + (" (relaxed shape), placed into the developed flow" if flow_info is not None and scene.cells.count else ""))
+    model, state, walls, meta = build_run(scene, device, dev, flow_info)
     cells = meta["cells"]
     params, units = meta["params"], meta["units"]
     derived = derived_numbers(scene, meta, flow_info)
@@ -538,27 +475,15 @@ def _run_job(scene, out_dir, device, resume, flow_cache, log) -> int:
          "steps_limit": total, "derived": derived})
 
     _stage("compiling kernels and building the neighbour list")
-    sim = Simulation(model, state, params, device=device, seed=scene.run.seed, cells=cells)
-    sim.walls = walls
-    sampler = gap_sampler = None
-    if walls is not None and "flow_field" in scene.output.fields:
-        start = scene.output.flow_average_start_step
-        if start < 0:  # developed already after a pre-run
-            start = 0 if flow_info is not None else int(2.0 * meta["report"]["steps_per_viscous_time_G2_over_nu"])
-        sampler = flow_sampler(scene, walls, meta, start_step=start)
-        if g.kind == "dld":  # the gap plane, for u_max and the first-stream width β
-            gap_sampler = walls.gap_sampler(10, start_step=start)
-    samplers = {"sampler": sampler, "gap_sampler": gap_sampler}
+    sim = make_simulation(scene, device, model, state, walls, meta, developed=flow_info is not None)
+    sampler, gap_sampler = sim.samplers.get("sampler"), sim.samplers.get("gap_sampler")
     track = np.zeros((0, 3))  # (time [s], x, y [µm]) of the cell's vertex mean, one row per report
     if resume:
-        missing = sorted(set(checkpoint_arrays(sim, samplers)) - set(arrays))
+        missing = sorted(set(sim.state_dict_keys()) - set(arrays))
         if missing:
             raise InputError("--resume", out_dir, f"a checkpoint holding every array of this run (lacks "
                              f"{', '.join(missing[:3])}: written by an older warpdld?)")
-        _restore(sim, samplers, arrays, scene.run.seed)
-        for one in samplers.values():  # the averaging window began where the first run put it
-            if one is not None:
-                one.start_step = int(ck["flow_average_start_step"])
+        sim.load_state_dict(arrays)  # the samplers' averaging windows begin where the first run put them
         track = arrays.get("verdict/track", track)
         writer = H5Writer.resume(h5_path, ck["step"])
         _stage(f"resumed at step {ck['step']}")
@@ -585,7 +510,7 @@ def _run_job(scene, out_dir, device, resume, flow_cache, log) -> int:
     tty = sys.stdout.isatty()
 
     def checkpoint_now():
-        a = checkpoint_arrays(sim, samplers)
+        a = sim.state_dict()
         if last_raw is not None:  # the flow sums at the last report, where the next report's window starts
             a["report_window/sums"] = last_raw[0]
         if cells is not None:
@@ -593,7 +518,6 @@ def _run_job(scene, out_dir, device, resume, flow_cache, log) -> int:
         m = {"step": sim.step_count, "seed": scene.run.seed, "config": scene_to_dict(scene),
              "report_window_samples": last_raw[1] if last_raw is not None else 0,
              "warpdld_version": __version__, "device": device,
-             "flow_average_start_step": sampler.start_step if sampler is not None else 0,
              **({"flow_prerun": flow_info} if flow_info is not None else {})}
         return a, m
 

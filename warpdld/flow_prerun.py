@@ -40,7 +40,7 @@ import numpy as np
 #: Seed of the pre-run's fluid block, velocities and noise (the cache is independent of run.seed).
 PRERUN_SEED = 7001
 #: Version of what a cache file holds; bump it when the arrays or their meaning change.
-STATE_FORMAT = 1
+STATE_FORMAT = 2  # 2: the first half kick sees every force term; samplers sampled in CUDA graphs
 #: Relative miss of u_max that triggers a body-force rescale and another round.
 UMAX_TOLERANCE = 0.05
 MAX_ROUNDS = 3
@@ -98,7 +98,7 @@ class DevelopedFlow:
 
     Attributes:
         arrays: checkpoint arrays of the flow-only simulation (``state/*``, ``model/*``, ``walls/*``,
-            ``neighbour_x_ref``; :func:`warpdld.driver.checkpoint_arrays`).
+            ``neighbour_x_ref``, ``seeds``; ``Simulation.state_dict``).
         measured: the last round's flow summary (``warpdld.analysis.flow.flow_summary`` keys, plus
             ``u_max_um_s``, ``U_ave_um_s``), floats.
         body_force: the final F_x per fluid particle [k_BT/µm].
@@ -150,14 +150,12 @@ def develop_flow(scene, device, cache_dir: str | None = None, log=print) -> Deve
 
 def _develop(scene, flow_scene, device, key, key_data, path, log) -> DevelopedFlow:
     from .builder import build
-    from .driver import checkpoint_arrays
     from .io.checkpoint import save_checkpoint
     from .simulation import Simulation
 
     model, state, walls, meta = build(flow_scene, device, cells=False)
     params, units, report = meta["params"], meta["units"], meta["report"]
-    sim = Simulation(model, state, params, device=device, seed=PRERUN_SEED)
-    sim.walls = walls
+    sim = Simulation(model, state, params, device=device, seed=PRERUN_SEED, walls=walls, meta=meta)
     total = prerun_steps(scene, report)
     third = max(1, total // 3)
     target = scene.flow.target_umax_um_s
@@ -168,13 +166,16 @@ def _develop(scene, flow_scene, device, key, key_data, path, log) -> DevelopedFl
         start = sim.step_count
         sampler = flow_sampler(scene, walls, meta, start_step=start)
         gap = walls.gap_sampler(_SAMPLE_INTERVAL, start_step=start) if scene.geometry.kind == "dld" else None
+        for name, one in (("sampler", sampler), ("gap_sampler", gap)):
+            if one is not None:
+                sim.add_sampler(name, one)
         sim.run(third // 2)
         middle = [one.raw() if one is not None else None for one in (sampler, gap)]
         sim.run(third - third // 2)
         measured = flow_analysis(scene, sampler, gap, meta)
         halves = [flow_analysis(scene, sampler, gap, meta, raws=r) for r in
                   (middle, [_minus(one.raw(), m) if one is not None else None for one, m in zip((sampler, gap), middle)])]
-        walls.samplers.clear()  # the next round (and the cache) carries no samplers
+        sim.remove_samplers()  # the next round (and the cache) carries no samplers
         # the flow has settled when both halves of the window give the same u_max
         drift = halves[1]["u_max_um_s"] / halves[0]["u_max_um_s"] - 1.0 if halves[0]["u_max_um_s"] > 0 else math.inf
         settled = abs(drift) <= 0.5 * UMAX_TOLERANCE
@@ -203,7 +204,7 @@ def _develop(scene, flow_scene, device, key, key_data, path, log) -> DevelopedFl
     if problems:
         log(f"  warning: the flow-only pre-run ended {' and '.join(problems)}; its numbers are used as measured "
             "(a longer flow.prerun_steps settles it)")
-    dev = DevelopedFlow(checkpoint_arrays(sim, {}), measured, float(force), rounds, sim.step_count, key, path)
+    dev = DevelopedFlow(sim.state_dict(), measured, float(force), rounds, sim.step_count, key, path)
     save_checkpoint(path, dev.arrays, {**dev.info(), "key_data": key_data})
     log(f"  flow-only pre-run stored in {path}")
     return dev

@@ -14,7 +14,8 @@ present):
    one gather pass
 6. [wall forces]; [membrane forces: WLC-POW, bending, area/volume, membrane viscosity]
 7. integrate, second half: v += ½dt a, ω += ½dt N/I
-8. [adapt drive]; [move cells whose centre left the box back by a lattice vector]; step counter += 1
+8. [adapt drive]; [flow samplers]; [move cells whose centre left the box back by a lattice vector];
+   step counter += 1
 
 Phases 1–2 and 7 are the velocity-Verlet (DPD-VV, λ = ½) integration of the issue's "integrate →
 reflect" phases, split around the force evaluation so forces see the new positions.
@@ -41,15 +42,14 @@ from warpdld.kernels.sdpd_forces import sdpd_kernels
 from warpdld.kernels.sdpd_smoothing import KERNEL_KINDS
 from warpdld.model import MODEL_MUTABLE_ARRAYS, MODEL_PARTICLE_ARRAYS, STATE_PARTICLE_ARRAYS, Model, State
 
-
-def device_arrays(obj) -> dict:
-    """{attribute name: wp.array} of every device array ``obj`` holds (walls, flow samplers):
-    controllers, window sums and counters alike."""
-    return {k: v for k, v in vars(obj).items() if isinstance(v, wp.array)}
+#: state_dict prefixes of the simulation's own parts (a sampler may not take these names)
+_PARTS = ("state", "model", "cells", "walls", "seeds", "neighbour_x_ref")
 
 
 class Simulation:
-    """SDPD fluid (plus walls and membranes from other modules) on one device.
+    """SDPD fluid (plus walls, membranes and flow samplers from other modules) on one device: the one
+    object that the run job, the sweep's batches and the writers talk to. It owns its parts, and its
+    ``state_dict`` holds everything a bit-exact resume needs, each part's under its own prefix.
 
     Args:
         model: static arrays (``warpdld.model.Model``).
@@ -61,18 +61,23 @@ class Simulation:
             run alone with seed[r] (its particle ids are replica-local).
         cell_reorder: permute particle arrays into cell order at each list rebuild (faster on GPUs).
         graph_steps: steps per captured CUDA graph in ``run`` (0: no capture).
+        walls: ``warpdld.walls.Walls`` of the solids, near-wall forces and drive (or None).
         cells: ``warpdld.cells.CellsInFluid`` whose membrane vertices are the particle tail (or None).
+        meta: the builder's facts about the scene (units, geometry, meshes, report; ``builder.build``).
         density_ref: EOS reference d0 [µm⁻³] per replica (default params.density_ref for all): the one
             parameter in which the fluids of a batch's replicas differ (``warpdld.batch``).
 
     Attributes:
-        walls: set by the scene builder to an object of ``warpdld.walls`` (or None).
+        walls, cells, meta: as given.
+        samplers: {name: ``warpdld.walls.FlowSampler``} sampled at the end of each step
+            (``add_sampler``).
         neighbours: the ``VerletList`` (cutoff params.cutoff, skin params.skin).
         pressure_terms: vec2 [particle_count], (p/d² [k_BT µm³], 1/d [µm³]) of the last step.
     """
 
     def __init__(self, model: Model, state: State, params, device=None, seed: int = 0,
-                 cell_reorder: bool = True, graph_steps: int = 50, cells=None, density_ref=None):
+                 cell_reorder: bool = True, graph_steps: int = 50, walls=None, cells=None, meta=None,
+                 density_ref=None):
         self.model, self.state, self.params = model, state, params
         self.device = wp.get_device(device if device is not None else model.device)
         seeds = [int(v) for v in np.atleast_1d(np.asarray(seed, dtype=np.int64))]
@@ -84,8 +89,8 @@ class Simulation:
                                      device=self.device)
         self.cell_reorder = bool(cell_reorder)
         self.graph_steps = int(graph_steps) if self.device.is_cuda else 0
-        self.walls = None
-        self.cells = cells
+        self.walls, self.cells, self.meta = walls, cells, meta if meta is not None else {}
+        self.samplers: dict = {}
         self.coefficients = params.coefficients(self.seed)
         n = model.particle_count
         # membrane vertices: the particle tail from membrane_first on (none: membrane_first = n)
@@ -117,7 +122,7 @@ class Simulation:
         # the start × 1.3 + 16 leaves room for density fluctuations and a folding membrane
         self.neighbours.fit_capacity(self._list_positions(), model.particle_type, model.particle_replica,
                                      margin=1.3, extra=16)
-        self._compute_forces()
+        self._initial_forces()
 
     # ---- the step -------------------------------------------------------------------------------
     def step(self):
@@ -151,6 +156,8 @@ class Simulation:
                   outputs=[s.particle_v, s.particle_omega], device=self.device)
         if self.walls is not None:
             self.walls.update_drive(self)
+        for sampler in self.samplers.values():
+            sampler.accumulate(self)
         if self.cells is not None:
             self.cells.recentre(self)
         wp.launch(reorder.advance_counter, 1, inputs=[s.step_counter], device=self.device)
@@ -176,7 +183,27 @@ class Simulation:
     def step_count(self) -> int:
         return self.state.step
 
+    def add_sampler(self, name: str, sampler):
+        """Sample ``sampler`` (a ``warpdld.walls.FlowSampler``) at the end of every step from now on;
+        its state goes into ``state_dict`` under ``name``. The next ``run`` captures a new graph."""
+        if name in self.samplers or name in _PARTS:
+            raise ValueError(f"sampler name {name!r} is taken")
+        self.samplers[name] = sampler
+        self._graph = None
+
+    def remove_samplers(self):
+        self.samplers.clear()
+        self._graph = None
+
     # ---- phases ---------------------------------------------------------------------------------
+    def _initial_forces(self):
+        """Every force term of the state as it is, for the first half kick (velocity Verlet)."""
+        self._compute_forces()
+        if self.walls is not None:
+            self.walls.apply_wall_forces(self)
+        if self.cells is not None:
+            self.cells.initial_forces(self)
+
     def _compute_forces(self):
         m, s, p = self.model, self.state, self.params
         nb = self.neighbours
@@ -237,28 +264,49 @@ class Simulation:
 
     # ---- checkpoints ----------------------------------------------------------------------------
     def state_dict(self) -> dict:
-        """Everything a bit-exact resume needs: state, the (permuted) model arrays, the list's
-        reference positions (the list is rebuilt from them, identically) and the seed."""
-        d = {"state": self.state.to_numpy(), "seed": self.seed, "seeds": list(self.seeds),
-             "model": {k: getattr(self.model, k).numpy().copy() for k in MODEL_MUTABLE_ARRAYS},
-             "neighbour_x_ref": self.neighbours.x_ref.numpy().copy()}
-        if self.cells is not None:
-            d["cells"] = {k: v.numpy().copy() for k, v in self.cells.mutable_arrays().items()}
+        """Host copies of everything a bit-exact resume needs, flat: ``state/<array>``, the (permuted)
+        ``model/<array>``, the list's reference positions ``neighbour_x_ref`` (the list is rebuilt from
+        them, identically), ``seeds``, and each part's own state dict under ``cells/``, ``walls/`` and
+        each sampler's name."""
+        d = {f"state/{k}": v for k, v in self.state.to_numpy().items()}
+        d.update({f"model/{k}": getattr(self.model, k).numpy().copy() for k in MODEL_MUTABLE_ARRAYS})
+        d["neighbour_x_ref"] = self.neighbours.x_ref.numpy().copy()
+        d["seeds"] = np.array(self.seeds, np.int64)
+        for name, part in self._parts().items():
+            d.update({f"{name}/{k}": v for k, v in part.state_dict().items()})
         return d
 
     def load_state_dict(self, d: dict):
-        saved = [int(v) for v in d.get("seeds", [d["seed"]])]
-        if saved != (self.seeds if len(saved) > 1 else [self.seed]):
+        """Put a ``state_dict`` back (into a simulation built from the same scene); raises ``KeyError``
+        naming the missing arrays, ``ValueError`` on other seeds."""
+        missing = sorted(set(self.state_dict_keys()) - set(d))
+        if missing:
+            raise KeyError(f"state dict lacks {', '.join(missing[:3])}" + (" ..." if len(missing) > 3 else ""))
+        saved = [int(v) for v in np.asarray(d["seeds"]).reshape(-1)]
+        if saved != self.seeds:
             raise ValueError(f"checkpoint seeds {saved} differ from the simulation's {self.seeds}")
-        self.state.assign(d["state"])
+        group = lambda p: {k[len(p) + 1:]: v for k, v in d.items() if k.startswith(p + "/")}  # noqa: E731
+        self.state.assign(group("state"))
+        model = group("model")
         for k in MODEL_MUTABLE_ARRAYS:
-            getattr(self.model, k).assign(d["model"][k])
-        if self.cells is not None:
-            for k, a in self.cells.mutable_arrays().items():
-                a.assign(d["cells"][k])
+            getattr(self.model, k).assign(model[k])
+        for name, part in self._parts().items():
+            part.load_state_dict(group(name))
         x_ref = self.neighbours.x_ref
         x_ref.assign(d["neighbour_x_ref"])
         self.neighbours.build(x_ref, self.model.particle_type, self.model.particle_replica)
+        self._graph = None  # samplers' start steps are launch constants
+
+    def state_dict_keys(self) -> list[str]:
+        """The keys of ``state_dict`` (the particle arrays are not copied)."""
+        keys = [f"state/{k}" for k in STATE_PARTICLE_ARRAYS + ("step_counter",)]
+        keys += [f"model/{k}" for k in MODEL_MUTABLE_ARRAYS] + ["neighbour_x_ref", "seeds"]
+        keys += [f"{name}/{k}" for name, part in self._parts().items() for k in part.state_dict()]
+        return keys
+
+    def _parts(self) -> dict:
+        parts = {"cells": self.cells, "walls": self.walls, **self.samplers}
+        return {k: v for k, v in parts.items() if v is not None}
 
     # ---- observables ----------------------------------------------------------------------------
     def particle_arrays_in_id_order(self, *names: str) -> list[np.ndarray]:

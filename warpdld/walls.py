@@ -30,6 +30,11 @@ from .geometry import SolidGeometry
 from .kernels import walls as kw
 
 
+def device_arrays(obj) -> dict:
+    """{attribute name: wp.array} of every device array ``obj`` holds."""
+    return {k: v for k, v in vars(obj).items() if isinstance(v, wp.array)}
+
+
 @dataclasses.dataclass(frozen=True)
 class WallSettings:
     """Parameters of the wall method (defaults used by the builder; see ``docs/walls.md``).
@@ -176,7 +181,6 @@ class Walls:
         self.lateral_gains = wp.array(np.stack([settings.lateral_proportional * self.inverse_plant_gain,
                                                 self.lateral_integral_gain * self.inverse_plant_gain], 1),
                                       dtype=wp.vec2, device=dev)
-        self.samplers: list[FlowSampler] = []
 
     def _layer_volumes(self) -> np.ndarray:
         """Volume [µm³] of each (surface, density layer), by counting grid points of the fluid (two per
@@ -207,7 +211,7 @@ class Walls:
 
     def update_drive(self, sim):
         """End of the step: sample the bins and the mean velocity, update the adaptive forces and the
-        lateral drive when due, and sample the flow fields."""
+        lateral drive when due."""
         m, s, st = sim.model, sim.state, self.settings
         n, dev, counter = m.particle_count, self.device, s.step_counter
         vq, lq = self.velocity_quantum, _LENGTH_QUANTUM
@@ -240,8 +244,6 @@ class Walls:
                       inputs=[vq, self.lateral_gains, counter, st.lateral_interval],
                       outputs=[self.drive_sums, self.drive_integral, self.drive_mean_velocity,
                                m.replica_body_force], device=dev)
-        for sampler in self.samplers:
-            sampler.accumulate(sim)
 
     def gap_sampler(self, interval: int, start_step: int = 0, points_across: int = 50, points_height: int = 20,
                     radius: float = 0.0) -> "FlowSampler":
@@ -254,6 +256,16 @@ class Walls:
         return FlowSampler(self, (x - 0.5 * radius, y_post, 0.0),
                            (radius, (y_next - y_post) / points_across, h / points_height),
                            (1, points_across, points_height), interval, start_step, radius=radius)
+
+    # ---- checkpoints ------------------------------------------------------------------------------
+    def state_dict(self) -> dict:
+        """Host copies of every device array: controllers, adaptive forces, window sums and counters
+        alike, so that a resume continues mid-window exactly as the uninterrupted run would."""
+        return {k: v.numpy().copy() for k, v in device_arrays(self).items()}
+
+    def load_state_dict(self, d: dict):
+        for k, a in device_arrays(self).items():
+            a.assign(d[k])
 
     # ---- host-side reports ------------------------------------------------------------------------
     def count_inside(self, sim) -> int:
@@ -287,8 +299,10 @@ class FlowSampler:
     (``radius`` > 0): the velocity at the grid points (bin centres) by kernel interpolation over fluid and
     wall particles within ``radius``; ``count`` then holds the mean interpolation weight (not a density).
 
+    A Simulation samples it at the end of each step once given it (``Simulation.add_sampler``).
+
     Args:
-        walls: the Walls whose ``update_drive`` runs the sampling (the sampler registers itself).
+        walls: the Walls of the simulation (replica count, velocity quantum, device).
         lower_um: lower corner of the grid [µm], shape [3]; along y it may start anywhere (periodic).
         bin_um: bin size [µm], shape [3].
         dims: bins per axis (x must stay inside [0, Lx)).
@@ -306,7 +320,6 @@ class FlowSampler:
         self.dims = tuple(int(d) for d in dims)
         self.sums = wp.zeros((walls.replica_count * int(np.prod(self.dims)), 4), dtype=wp.int64, device=walls.device)
         self.samples = wp.zeros(1, dtype=wp.int64, device=walls.device)
-        walls.samplers.append(self)
 
     def accumulate(self, sim):
         m, s, dev = sim.model, sim.state, self.walls.device
@@ -325,6 +338,16 @@ class FlowSampler:
                           wp.vec3(*self.lower), wp.vec3(*self.bin), wp.vec3i(*self.dims),
                           self.walls.velocity_quantum, s.step_counter, self.interval, self.start_step],
                   outputs=[self.sums], device=dev)
+
+    def state_dict(self) -> dict:
+        """The sums, the sample count and the first step sampled (host copies)."""
+        return {"sums": self.sums.numpy().copy(), "samples": self.samples.numpy().copy(),
+                "start_step": np.array([self.start_step], np.int64)}
+
+    def load_state_dict(self, d: dict):
+        self.sums.assign(d["sums"])
+        self.samples.assign(d["samples"])
+        self.start_step = int(np.asarray(d["start_step"]).reshape(-1)[0])
 
     def raw(self) -> tuple[np.ndarray, int]:
         """(sums int64 [replicas × bins, 4], samples) so far (host sync); differences of two raws are the

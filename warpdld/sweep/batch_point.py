@@ -88,7 +88,7 @@ def run_batch_points(batch_dir: str, point_dirs: list[str], device: str, flow_ca
             arrays, meta = load_checkpoint(ckpt)
             if meta.get("points") != names:
                 raise InputError("batch", batch_dir, f"a checkpoint of the points {names} (it holds {meta.get('points')})")
-            batch.restore(arrays)
+            batch.sim.load_state_dict(arrays)
             for r in range(R):
                 tracks[r] = list(arrays[f"replica{r}/track"])
                 frames[r] = list(arrays[f"replica{r}/vertices_um"])
@@ -106,7 +106,7 @@ def run_batch_points(batch_dir: str, point_dirs: list[str], device: str, flow_ca
                     frame_steps[r].append(step)
 
         def checkpoint():
-            a = batch.checkpoint_arrays()
+            a = batch.sim.state_dict()
             for r in range(R):
                 a[f"replica{r}/track"] = np.asarray(tracks[r], np.float64).reshape(-1, 3)
                 a[f"replica{r}/vertices_um"] = np.asarray(frames[r], np.float32).reshape(

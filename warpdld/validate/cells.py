@@ -263,8 +263,7 @@ def _shear_run(case: str, device: str, quick: bool, *, shear_rate: float, capill
     t0 = time.perf_counter()
     model, state, walls, meta = build(scene, device)
     cells, params, units = meta["cells"], meta["params"], meta["units"]
-    sim = Simulation(model, state, params, device=device, seed=scene.run.seed, cells=cells)
-    sim.walls = walls
+    sim = Simulation(model, state, params, device=device, seed=scene.run.seed, cells=cells, walls=walls)
     build_seconds, t0 = time.perf_counter() - t0, time.perf_counter()
     dt_s = params.dt * units.time_s
     steps_per_strain = 1.0 / (shear_rate * dt_s)

@@ -97,12 +97,13 @@ def _run(scene, device, develop_steps: int, average_steps: int, grids, initial_f
     from ..simulation import Simulation
 
     model, state, walls, meta = build(scene, device, initial_flow=initial_flow, settings=settings)
-    sim = Simulation(model, state, meta["params"], device=device, seed=scene.run.seed)
-    sim.walls = walls
+    sim = Simulation(model, state, meta["params"], device=device, seed=scene.run.seed, walls=walls)
     interval = walls.settings.sample_interval
     samplers = {k: FlowSampler(walls, lo, b, d, interval, start_step=develop_steps) for k, (lo, b, d) in grids.items()}
     if gap:
         samplers["gap"] = walls.gap_sampler(interval, develop_steps)
+    for k, one in samplers.items():
+        sim.add_sampler(k, one)
     t0 = time.perf_counter()
     sim.run(develop_steps)
     blocks = {k: [] for k in samplers}
