@@ -1,6 +1,7 @@
 """`warpdld sweep --batch`: the 2 × 2 tiny DLD sweep (Ca × Δλ) run as one batch of four replicas gives
-every point the summary the unbatched sweep gives it (equal JSON), and a batch killed mid-way
-(SIGTERM after its first checkpoint) resumes to the same summaries."""
+every point the summary the unbatched sweep gives it (equal JSON) and an out.h5 whose cell frames and
+stats equal the unbatched point's, and a batch killed mid-way (SIGTERM after its first checkpoint)
+resumes to the same summaries."""
 import json
 import os
 import signal
@@ -8,9 +9,11 @@ import subprocess
 import sys
 import time
 
+import numpy as np
 import pytest
 
 from warpdld.cli import main
+from warpdld.io.h5 import read_group
 from warpdld.sweep import workspace as ws
 
 REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
@@ -50,10 +53,15 @@ def sweep_file(tmp_path_factory):
 def unbatched(sweep_file, tmp_path_factory):
     workspace = tmp_path_factory.mktemp("unbatched") / "ws"
     assert main(["sweep", sweep_file, "--workspace", str(workspace), "--device", "cpu", "--workers", "2"]) == 0
-    return _summaries(workspace)
+    return workspace, _summaries(workspace)
 
 
-def test_batched_sweep_gives_the_unbatched_summaries(sweep_file, unbatched, tmp_path):
+def _out(workspace, point):
+    return os.path.join(workspace, ws.POINTS_DIR, point, ws.OUT_DIR, "out.h5")
+
+
+def test_batched_sweep_gives_the_unbatched_summaries_and_files(sweep_file, unbatched, tmp_path):
+    alone_workspace, unbatched = unbatched
     workspace = tmp_path / "ws"
     assert main(["sweep", sweep_file, "--workspace", str(workspace), "--device", "cpu", "--workers", "1",
                  "--batch", "4"]) == 0
@@ -64,9 +72,21 @@ def test_batched_sweep_gives_the_unbatched_summaries(sweep_file, unbatched, tmp_
         assert summary == unbatched[name], name
     done = ws.read_json(os.path.join(workspace, ws.POINTS_DIR, "Ca0.4_dl2", ws.DONE_FILE))
     assert done["batch"] == sorted(batched) and done["bitwise_alone"] is True
+    for name in batched:  # the point's own file, report for report the run job's
+        frames, alone = read_group(_out(workspace, name), "fields/cell"), read_group(_out(alone_workspace, name),
+                                                                                    "fields/cell")
+        assert len(frames["step"]) == 6 and np.array_equal(frames["step"], alone["step"])
+        assert np.array_equal(frames["vertices_um"], alone["vertices_um"]), name
+        stats, alone = read_group(_out(workspace, name), "stats"), read_group(_out(alone_workspace, name), "stats")
+        for column in ("step", "time_s", "temperature_kT", "mean_vx_um_s", "cell_x_um", "cell_y_um"):
+            assert np.array_equal(stats[column], alone[column]), (name, column)
+    assert main(["plot", _out(workspace, "Ca0.05_dl1"), "--out", str(tmp_path / "png")]) == 0
+    assert any(p.suffix == ".png" for p in (tmp_path / "png").iterdir())
+    assert main(["export-usd", _out(workspace, "Ca0.05_dl1"), "--out", str(tmp_path / "cell.usda")]) == 0
 
 
 def test_killed_batch_resumes_to_the_same_summaries(sweep_file, unbatched, tmp_path):
+    alone_workspace, unbatched = unbatched
     workspace = tmp_path / "ws"
     cmd = [sys.executable, "-m", "warpdld", "sweep", sweep_file, "--workspace", str(workspace), "--device", "cpu",
            "--workers", "1", "--batch", "4"]
@@ -88,6 +108,9 @@ def test_killed_batch_resumes_to_the_same_summaries(sweep_file, unbatched, tmp_p
                  "--batch", "4"]) == 0
     assert "resumed 4 replicas at step" in next(batches.glob("*/log.txt")).read_text()
     assert _physics(_summaries(workspace)) == _physics(unbatched)
+    for name in unbatched:  # each file cut back to the checkpoint and continued: no row lost or doubled
+        assert np.array_equal(read_group(_out(workspace, name), "fields/cell")["vertices_um"],
+                              read_group(_out(alone_workspace, name), "fields/cell")["vertices_um"]), name
 
 
 def _physics(summaries):

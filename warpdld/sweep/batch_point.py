@@ -1,15 +1,18 @@
 """Sweep points batched in one process: ``python -m warpdld.sweep.batch_point BATCH_DIR POINT_DIR ...``.
 
 The points (scenes that differ in Ca, Δλ and seed; ``warpdld.batch``) advance as replicas of one
-``Batch`` on one device. Every ``output.interval`` steps each undecided replica's cell centre joins
-its track and its vertices its frames (the run job's report steps), and the run job's verdict rule
-is applied; a replica that is
-decided (or reaches its run.steps / run.time_s) gets its ``done.json`` at once, with the summary the
-run job would store (``driver._cell_analysis`` over its frames, the derived numbers of its run
-alone), and is frozen (``Batch.freeze``: no longer advanced) while the others run on. The batch checkpoints to
-``BATCH_DIR/checkpoint.ckpt`` every ``run.checkpoint_interval`` steps and when stopped (SIGINT,
-SIGTERM: exit 128 + signal); started again with the same points it resumes bit-exactly, the points
-already done staying done. Every point's lock is held while the process runs. Exit status: 0 all
+``Batch`` on one device. Each point has its own output file, ``POINT/out/out.h5``, in the run job's
+layout (docs/output.md): every ``output.interval`` steps (the run job's report steps) each undecided
+replica appends its stats row (time, temperature and mean u_x of its own particles, its cell's
+centre) and its cell's unwrapped vertices, and the run job's verdict rule is applied to its centre
+track. A replica that is decided (or reaches its run.steps / run.time_s) gets the run job's
+``/analysis`` (``driver._cell_analysis`` over its frames, the derived numbers of its run alone),
+the XDMF sidecar and its ``done.json`` at once, and is frozen (``Batch.freeze``: no longer
+advanced) while the others run on. The batch checkpoints to ``BATCH_DIR/checkpoint.ckpt`` (the
+simulation and the centre tracks; the frames stay in the points' files, so a checkpoint does not
+grow with the run) every ``run.checkpoint_interval`` steps and when stopped (SIGINT, SIGTERM: exit
+128 + signal); started again with the same points it resumes bit-exactly, each point's file cut
+back to the checkpoint's step, the points already done staying done. Every point's lock is held while the process runs. Exit status: 0 all
 done, 2 bad input (each point's failed.json says why), 3 failed otherwise.
 """
 from __future__ import annotations
@@ -29,21 +32,67 @@ from . import workspace as ws
 CHECKPOINT = "checkpoint.ckpt"
 
 
-def _finish(point_dir: str, batch, r: int, tracks, frames, frame_steps, decision, t0: float, device: str,
+def _open_output(point_dir: str, run, derived: dict, sim, r: int, resume_step: int | None):
+    """Replica r's out.h5: created as the run job creates it (walls, the cell's triangles and start
+    vertices), or reopened and cut back to ``resume_step``."""
+    from ..io.h5 import H5Writer
+    from ..scene import scene_to_dict
+
+    out = os.path.join(point_dir, ws.OUT_DIR)
+    path = os.path.join(out, run.scene.output.h5_name)
+    if resume_step is not None:
+        return H5Writer.resume(path, resume_step)
+    os.makedirs(out, exist_ok=True)
+    if os.path.exists(path):  # from an attempt that ended before the batch's first checkpoint
+        os.remove(path)
+    writer = H5Writer(path, scene_to_dict(run.scene), run.meta["units"].as_dict(), derived)
+    for name, mesh in run.meta["meshes"].items():
+        writer.write_static(f"walls/{name}", vertices_um=np.asarray(mesh.vertices, np.float32),
+                            triangles=np.asarray(mesh.faces, np.int32))
+    x0 = sim.cells.unwrapped_vertices(sim)[r]
+    writer.write_static("cell", triangles=sim.cells.triangles, initial_vertices_um=x0.astype(np.float32))
+    if run.flow_info is not None:
+        writer.write_attrs("analysis", **{f"prerun_{k}": v for k, v in run.flow_info["measured"].items()})
+    return writer
+
+
+def _replica_stats(sim, runs, step: int, x: np.ndarray) -> list[dict]:
+    """Per replica, the run job's report scalars of its own moving particles: time, temperature,
+    mean velocity, the cell's centre (``x``: unwrapped vertices [R, V, 3] µm)."""
+    from ..kernels.particle_types import WALL
+
+    m = sim.model
+    types, replica = m.particle_type.numpy(), m.particle_replica.numpy()
+    v = sim.state.particle_v.numpy().astype(np.float64)
+    rows = []
+    for r, run in enumerate(runs):
+        params, units = run.meta["params"], run.meta["units"]
+        vr = v[(replica == r) & (types != WALL)]
+        mean = vr.mean(axis=0)
+        centre = x[r].mean(axis=0)
+        rows.append({"time_s": step * params.dt * units.time_s,
+                     "temperature_kT": params.mass * ((vr - mean) ** 2).sum(axis=1).mean() / 3.0 / params.kT,
+                     **{f"mean_v{a}_um_s": mean[k] * units.velocity_m_s * 1e6 for k, a in enumerate("xyz")},
+                     **{f"cell_{a}_um": centre[k] for k, a in enumerate("xyz")}})
+    return rows
+
+
+def _finish(point_dir: str, batch, r: int, writer, track, decision, derived: dict, t0: float, device: str,
             resumed: bool, names: list[str]):
-    """Write replica r's done marker: the run job's cell summary and derived numbers."""
-    from ..driver import _cell_analysis, derived_numbers
+    """Replica r's end: the run job's cell summary into its out.h5, the XDMF sidecar, the done marker."""
+    from ..driver import _cell_analysis
+    from ..io.xdmf import write_xdmf
 
     run = batch.runs[r]
-    derived = derived_numbers(run.scene, run.meta, run.flow_info)
-    summary = _cell_analysis(run.scene, run.meta, np.asarray(frames[r]), batch.cells.triangles, np.asarray(tracks[r]),
-                             decision, derived, frame_steps=np.asarray(frame_steps[r]))
-    analysis = {f"prerun_{k}": v for k, v in (run.flow_info or {}).get("measured", {}).items()}
-    analysis.update({f"cell_{k}": v for k, v in summary.items() if v is not None})
+    frames = writer.read("fields/cell") if "cell" in run.scene.output.fields else {}
+    summary = _cell_analysis(run.scene, run.meta, frames.get("vertices_um"), batch.cells.triangles,
+                             np.asarray(track), decision, derived, frame_steps=frames.get("step"))
+    writer.write_attrs("analysis", **{f"cell_{k}": v for k, v in summary.items() if v is not None})
+    writer.close()
+    out = os.path.join(point_dir, ws.OUT_DIR)
+    write_xdmf(os.path.join(out, run.scene.output.h5_name))
     ws.write_json(os.path.join(point_dir, ws.DONE_FILE), {
-        "point": os.path.basename(point_dir),
-        "summary": {"analysis": {k: ws._jsonable(v) for k, v in analysis.items()},
-                    "derived": {k: ws._jsonable(v) for k, v in derived.items()}},
+        "point": os.path.basename(point_dir), "summary": ws.read_summary(out, run.scene.output.h5_name),
         "wall_s": ws.attempts_wall_s(point_dir) + (time.time() - t0), "device": device,
         "resumed": resumed, "finished": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
         "batch": names, "steps": int(batch.sim.step_count), "bitwise_alone": bool(batch.bitwise_alone[r])})
@@ -53,7 +102,7 @@ def run_batch_points(batch_dir: str, point_dirs: list[str], device: str, flow_ca
     """Run (or resume) the points of one batch; see the module docstring."""
     from ..batch import Batch, build_replica, replica_verdict
     from ..cli import _init_warp, resolve_device
-    from ..driver import _Stop, run_length
+    from ..driver import _Stop, derived_numbers, run_length
     from ..errors import InputError
     from ..io.checkpoint import load_checkpoint, save_checkpoint
     from ..scene import load_scene
@@ -64,6 +113,7 @@ def run_batch_points(batch_dir: str, point_dirs: list[str], device: str, flow_ca
     names = [os.path.basename(d) for d in point_dirs]
     resumed = os.path.exists(ckpt)
     rc = 3
+    writers = []
     try:
         wp = _init_warp()
         wp.config.log_level = wp.LOG_WARNING
@@ -80,38 +130,40 @@ def run_batch_points(batch_dir: str, point_dirs: list[str], device: str, flow_ca
         dt_s = runs[0].meta["params"].dt * runs[0].meta["units"].time_s
         interval, ck_every = scenes[0].output.interval, max(1, scenes[0].run.checkpoint_interval)
         limits = [run_length(s, dt_s) for s in scenes]
+        derived = [derived_numbers(run.scene, run.meta, run.flow_info) for run in runs]
         tracks = [[] for _ in range(R)]
-        frames = [[] for _ in range(R)]
-        frame_steps = [[] for _ in range(R)]
         finished = [os.path.exists(os.path.join(d, ws.DONE_FILE)) for d in point_dirs]
+        resume_step = None
         if resumed:
             arrays, meta = load_checkpoint(ckpt)
             if meta.get("points") != names:
                 raise InputError("batch", batch_dir, f"a checkpoint of the points {names} (it holds {meta.get('points')})")
             batch.sim.load_state_dict(arrays)
-            for r in range(R):
-                tracks[r] = list(arrays[f"replica{r}/track"])
-                frames[r] = list(arrays[f"replica{r}/vertices_um"])
-                frame_steps[r] = list(arrays[f"replica{r}/frame_steps"])
+            tracks = [list(arrays[f"replica{r}/track"]) for r in range(R)]
+            resume_step = int(meta["step"])
             stage(f"resumed {R} replicas at step {sim.step_count}")
+        writers = [None if finished[r] else _open_output(d, runs[r], derived[r], sim, r, resume_step)
+                   for r, d in enumerate(point_dirs)]
 
         def record(step: int):
             x = batch.cells.unwrapped_vertices(sim)
             if not np.all(np.isfinite(x)):
                 raise RuntimeError(f"a non-finite membrane position by step {step}")
-            for r in range(R):
-                if not finished[r]:
-                    tracks[r].append([step * dt_s, *x[r].mean(axis=0)[:2]])
-                    frames[r].append(x[r].astype(np.float32))
-                    frame_steps[r].append(step)
+            stats = _replica_stats(sim, runs, step, x)
+            for r, writer in enumerate(writers):
+                if finished[r]:
+                    continue
+                tracks[r].append([step * dt_s, *x[r].mean(axis=0)[:2]])
+                if "stats" in runs[r].scene.output.fields:
+                    writer.append("stats", step, **{k: np.float64(v) for k, v in stats[r].items()})
+                if "cell" in runs[r].scene.output.fields:
+                    writer.append("fields/cell", step, units={"vertices_um": "µm"}, vertices_um=x[r].astype(np.float32))
+                writer.flush()
 
         def checkpoint():
             a = batch.sim.state_dict()
             for r in range(R):
                 a[f"replica{r}/track"] = np.asarray(tracks[r], np.float64).reshape(-1, 3)
-                a[f"replica{r}/vertices_um"] = np.asarray(frames[r], np.float32).reshape(
-                    -1, batch.vertices_per_cell, 3)
-                a[f"replica{r}/frame_steps"] = np.asarray(frame_steps[r], np.int64)
             save_checkpoint(ckpt, a, {"points": names, "step": sim.step_count})
 
         for r in range(R):  # points done before (a crash between a done marker and a checkpoint)
@@ -133,7 +185,7 @@ def run_batch_points(batch_dir: str, point_dirs: list[str], device: str, flow_ca
                         continue
                     v = replica_verdict(run, np.asarray(tracks[r]))
                     if v.decided or (limits[r] is not None and s >= limits[r]):
-                        _finish(d, batch, r, tracks, frames, frame_steps, v, t0, dev, resumed, names)
+                        _finish(d, batch, r, writers[r], tracks[r], v, derived[r], t0, dev, resumed, names)
                         finished[r] = True
                         batch.freeze(r)
                         stage(f"{os.path.basename(d)}: {v.mode or '-'} after {v.rows} rows at step {s}")
@@ -158,6 +210,10 @@ def run_batch_points(batch_dir: str, point_dirs: list[str], device: str, flow_ca
             if not os.path.exists(os.path.join(d, ws.DONE_FILE)):
                 ws.write_failed(d, f"{type(e).__name__}: {e}", "error")
         rc = 3
+    finally:
+        for writer in writers:
+            if writer is not None:
+                writer.close()
     for d in point_dirs:
         ws.append_attempt(d, t0, time.time(), rc, resumed)
     return rc
