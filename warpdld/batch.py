@@ -35,7 +35,6 @@ import warp as wp
 from .errors import InputError
 from .model import MODEL_PARTICLE_ARRAYS, STATE_PARTICLE_ARRAYS, make_model, make_state
 from .kernels.neighbours import make_box
-from .kernels.particle_types import MEMBRANE
 from .walls import device_arrays
 
 

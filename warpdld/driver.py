@@ -48,7 +48,6 @@ the same way from a watchdog thread (a kernel that never returns cannot be inter
 """
 from __future__ import annotations
 
-import dataclasses
 import errno
 import json
 import math
