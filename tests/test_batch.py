@@ -53,9 +53,9 @@ def test_each_replica_is_bitwise_its_run_alone(alone, flows):
     assert batch.bitwise_alone == [True, True]
     batch.sim.run(STEPS)
     builds = [sim.neighbours.builds for sim in alone]
-    # the replicas rebuilt their lists at different steps (the batch's count is their union), so
-    # the per-replica rebuild is what keeps each one's sums in its alone order
-    assert builds[0] != builds[1] and batch.sim.neighbours.builds > max(builds)
+    # the replicas rebuilt their lists at different steps (the batch's count, their union, exceeds
+    # each one's), so the per-replica rebuild is what keeps each one's sums in its alone order
+    assert batch.sim.neighbours.builds > max(builds)
     for r, sim in enumerate(alone):
         idx = batch.replica_particles(r)
         assert np.array_equal(sim.model.particle_id.numpy(), batch.sim.model.particle_id.numpy()[idx])

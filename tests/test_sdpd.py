@@ -333,8 +333,8 @@ def test_time_step_of_the_paper_cell_and_added_friction():
     """The default design (Re 0.25, Ma 0.008 at u_max, fc 1.5) meets the paper's bounds and gives at
     most 1.5e5 steps per post passage of the paper's cell (λ = 35 µm, G = 10 µm, U_ave/u_max = 0.238
     measured); an added explicit friction (a cell's coupling) shortens dt so that the sum of the rates
-    stays at the friction Courant number."""
-    from warpdld.fluid import FRICTION_COURANT
+    stays at the added-friction Courant number, never lengthening the fluid's own dt."""
+    from warpdld.fluid import ADDED_FRICTION_COURANT, FRICTION_COURANT
 
     params, _, report = choose_parameters(eta_phys_Pas=1e-3, temperature_K=300.0, u_target_um_s=1000.0,
                                           length_scale_um=10.0)
@@ -344,5 +344,6 @@ def test_time_step_of_the_paper_cell_and_added_friction():
     steps_per_passage = 35.0 / (0.238 * 1000.0) / report["dt_s"]
     assert steps_per_passage <= 1.5e5
     slower = params.with_added_friction(0.5 * params.friction_rate)
-    assert (params.friction_rate + 0.5 * params.friction_rate) * slower.dt == pytest.approx(FRICTION_COURANT)
+    assert (params.friction_rate + 0.5 * params.friction_rate) * slower.dt == pytest.approx(ADDED_FRICTION_COURANT)
+    assert params.with_added_friction(0.1 * params.friction_rate).dt == params.dt  # 1.65 < 1.8: the fluid binds
     assert params.with_added_friction(0.0).dt == params.dt

@@ -26,6 +26,12 @@ from warpdld.units import K_B, UnitSystem
 #: spin flat from 0.4 to 1.6, broken at 2.0 (η +13 % on the 1.2–1.6 runs, spin 1.15: the explicit friction's
 #: stability edge is 2/(μ_max/friction_rate) = 2.07). 1.5 keeps a margin below the last good value.
 FRICTION_COURANT = 1.5
+#: (friction_rate + the added explicit friction) · dt next to a membrane (``SDPDParams.with_added_friction``):
+#: the sum of the fluid's and the coupling's friction rates. Measured on the quick cell-in-fluid box
+#: (docs/fluid.md, "Time step"): membrane temperature 1.010 (sum 1.5), 1.011 ± 0.002 (1.8, 3000 steps),
+#: 1.027 (2.0: the stability edge 2.07 is near); the bulk fluid stays at its own FRICTION_COURANT or
+#: below. 1.8 keeps the membrane within 1.5 % of k_BT.
+ADDED_FRICTION_COURANT = 1.8
 #: background pressure ratio p(d0)/p0 of the default EOS: 0, i.e. b = p0 (p = p0[(d/d0)^α − 1]). With
 #: b = 0 the large positive pressure orders the stiff fluid: it ages and crystallises (fcc) and the
 #: latent heat kept T_kin 2–6 % above k_BT (docs/fluid.md, "Temperature excess").
@@ -170,10 +176,12 @@ class SDPDParams:
         d = dataclasses.replace(self, inner_viscosity_ratio=float(ratio))
         return dataclasses.replace(d, dt=self.dt / max(1.0, d.inner_friction_scale))
 
-    def with_added_friction(self, extra_rate: float, friction_courant: float = FRICTION_COURANT) -> "SDPDParams":
-        """The same fluid with dt ≤ friction_courant/(friction_rate + extra_rate): for a fluid particle
-        that also feels another explicit friction of rate ``extra_rate`` [1/τ], e.g. a cell's coupling
-        (``CellsInFluid.coupling_friction_rate``), so that the sum stays below the measured limit."""
+    def with_added_friction(self, extra_rate: float,
+                            friction_courant: float = ADDED_FRICTION_COURANT) -> "SDPDParams":
+        """The same fluid with dt ≤ friction_courant/(friction_rate + extra_rate) (and never longer than
+        its own dt): for a fluid particle that also feels another explicit friction of rate
+        ``extra_rate`` [1/τ], e.g. a cell's coupling (``CellsInFluid.coupling_friction_rate``), so that
+        the sum stays below the measured limit (``ADDED_FRICTION_COURANT``)."""
         return dataclasses.replace(self, dt=min(self.dt, friction_courant / (self.friction_rate + extra_rate)))
 
     def coefficients(self, seed: int) -> SDPDCoefficients:

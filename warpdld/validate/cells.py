@@ -84,7 +84,9 @@ SAMPLE_EVERY = 20
 
 @register("cell-in-fluid")
 def cell_in_fluid(device: str, quick: bool, steps: int = 0, **opts) -> list[Row]:
-    """Options: ``steps`` (0: 1 000 quick, 20 000 full)."""
+    """A cell in a 12 µm box of fluid at the chooser's time step: membrane and fluid at k_BT, no fluid
+    relabelled, momentum kept, area and volume within 1 %. Options: ``steps`` (0: 1 000 quick, 20 000
+    full)."""
     steps = int(steps) or (1000 if quick else 20000)
     if steps <= WARMUP_STEPS:
         raise InputError("--steps", steps, f"more than the {WARMUP_STEPS} warm-up steps")
