@@ -85,7 +85,7 @@ def test_batched_sweep_gives_the_unbatched_summaries_and_files(sweep_file, unbat
     assert main(["export-usd", _out(workspace, "Ca0.05_dl1"), "--out", str(tmp_path / "cell.usda")]) == 0
 
 
-def test_killed_batch_resumes_to_the_same_summaries(sweep_file, unbatched, tmp_path):
+def test_killed_batch_resumes_to_the_same_summaries(sweep_file, unbatched, tmp_path, capsys):
     alone_workspace, unbatched = unbatched
     workspace = tmp_path / "ws"
     cmd = [sys.executable, "-m", "warpdld", "sweep", sweep_file, "--workspace", str(workspace), "--device", "cpu",
@@ -100,8 +100,15 @@ def test_killed_batch_resumes_to_the_same_summaries(sweep_file, unbatched, tmp_p
     out = proc.communicate(timeout=600)[0].decode()
     assert proc.returncode == 128 + signal.SIGTERM, out[-2000:]
     assert not _summaries_done(workspace), "the batch finished before the signal: nothing resumed"
+    capsys.readouterr()
     assert main(["sweep", "status", str(workspace)]) == 0  # the status table reads the batch's state
     assert {ws.point_state(d) for d in ws.point_dirs(str(workspace))} == {"interrupted"}
+    table = capsys.readouterr().out.splitlines()
+    for d in ws.point_dirs(str(workspace)):  # each point's rows and mode so far, from its log.jsonl
+        report = ws.last_report(d)
+        assert report["step"] >= 20 and report["rows"] is not None
+        line = next(t for t in table if t.startswith(os.path.basename(d) + " "))
+        assert "interrupted" in line and f"~{report['rows']:.2f}" in line
     log = next(batches.glob("*/log.txt")).read_text()
     assert "checkpoint written" in log
     assert main(["sweep", sweep_file, "--workspace", str(workspace), "--device", "cpu", "--workers", "1",

@@ -102,7 +102,7 @@ def run_batch_points(batch_dir: str, point_dirs: list[str], device: str, flow_ca
     """Run (or resume) the points of one batch; see the module docstring."""
     from ..batch import Batch, build_replica, replica_verdict
     from ..cli import _init_warp, resolve_device
-    from ..driver import _Stop, derived_numbers, run_length
+    from ..driver import _json_log, _Stop, derived_numbers, run_length
     from ..errors import InputError
     from ..io.checkpoint import load_checkpoint, save_checkpoint
     from ..scene import load_scene
@@ -144,6 +144,7 @@ def run_batch_points(batch_dir: str, point_dirs: list[str], device: str, flow_ca
             stage(f"resumed {R} replicas at step {sim.step_count}")
         writers = [None if finished[r] else _open_output(d, runs[r], derived[r], sim, r, resume_step)
                    for r, d in enumerate(point_dirs)]
+        logs = [_json_log(os.path.join(d, ws.OUT_DIR)) for d in point_dirs]  # each point's log.jsonl
 
         def record(step: int):
             x = batch.cells.unwrapped_vertices(sim)
@@ -184,6 +185,10 @@ def run_batch_points(batch_dir: str, point_dirs: list[str], device: str, flow_ca
                     if finished[r]:
                         continue
                     v = replica_verdict(run, np.asarray(tracks[r]))
+                    d_ = v.displacement
+                    logs[r]({"event": "report", "step": s, "time_s": s * dt_s, "rows": v.rows,
+                             "rows_target": v.rows_target, "lane_switches": v.lane_switches,
+                             "I_d": float(d_.i_d) if d_ is not None and v.rows > 0 else None, "mode": v.mode})
                     if v.decided or (limits[r] is not None and s >= limits[r]):
                         _finish(d, batch, r, writers[r], tracks[r], v, derived[r], t0, dev, resumed, names)
                         finished[r] = True

@@ -44,7 +44,8 @@ def _u_ratio(analysis: dict):
 
 
 def point_row(point_dir: str) -> dict:
-    """The point's row: COLUMNS plus ``progress`` (last reported step) and ``error`` (failed points)."""
+    """The point's row: COLUMNS plus ``progress`` (last reported step), ``error`` (failed points) and
+    ``so_far`` (a point not done: its last report, ``workspace.last_report``)."""
     with open(os.path.join(point_dir, ws.SCENE_FILE), "rb") as fh:
         scene = tomllib.load(fh)
     state = ws.point_state(point_dir)
@@ -54,8 +55,11 @@ def point_row(point_dir: str) -> dict:
     requested = scene["flow"]["capillary_number"]
     ca_run = _pick(derived, "Ca_realised", "Ca_realized", "Ca")
     failed = ws.read_json(os.path.join(point_dir, ws.FAILED_FILE)) if state == "failed" else None
+    # running or interrupted: the last report's rows, I_d and mode so far (the status table's; not
+    # results, so not in COLUMNS, the CSV, Fig. 2 or the design query)
+    so_far = ws.last_report(point_dir) if done is None else {}
     return {
-        "point": os.path.basename(point_dir), "state": state,
+        "point": os.path.basename(point_dir), "state": state, "so_far": so_far,
         "Ca": requested if requested > 0 else ca_run,
         "dlambda_um": scene["geometry"]["row_shift_um"], "C": scene["cells"]["viscosity_ratio"],
         "seed": scene["run"]["seed"],
@@ -71,12 +75,18 @@ def point_row(point_dir: str) -> dict:
 
 
 def status_table(workspace: str) -> str:
-    """``warpdld sweep status``: one line per point and a count per state."""
+    """``warpdld sweep status``: one line per point and a count per state; a point not done shows
+    its rows, I_d and mode so far, marked ``~``."""
     rows = [point_row(d) for d in ws.point_dirs(workspace)]
     head = ("point", "state", "step", "rows", "I_d", "mode", "u/U", "wall_s", "error")
-    table = [head] + [(r["point"], r["state"], r["progress"] or "-", _fmt(r["rows"], ".2f"),
-                       _fmt(r["I_d"], ".3f"), r["mode"] or "-", _fmt(r["u_rbc_over_u_ave"], ".3f"),
-                       _fmt(r["wall_s"], ".0f"), (r["error"] or "")[:80]) for r in rows]
+    table = [head]
+    for r in rows:
+        s = r["so_far"]
+        rows_, i_d, mode = (r["rows"], r["I_d"], r["mode"]) if not s else (s.get("rows"), s.get("I_d"), s.get("mode"))
+        mark = "~" if s else ""
+        table.append((r["point"], r["state"], r["progress"] or "-", mark + _fmt(rows_, ".2f"),
+                      mark + _fmt(i_d, ".3f"), mark + (mode or "-"), _fmt(r["u_rbc_over_u_ave"], ".3f"),
+                      _fmt(r["wall_s"], ".0f"), (r["error"] or "")[:80]))
     widths = [max(len(str(row[k])) for row in table) for k in range(len(head))]
     lines = ["  ".join(str(c).ljust(w) for c, w in zip(row, widths)).rstrip() for row in table]
     counts = {s: sum(r["state"] == s for r in rows) for s in ws.STATES}

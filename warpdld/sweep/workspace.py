@@ -192,6 +192,26 @@ def point_dirs(workspace: str) -> list[str]:
             if os.path.isfile(os.path.join(root, n, SCENE_FILE))]
 
 
+def last_report(point_dir: str) -> dict:
+    """The last ``report`` record of the point's ``out/log.jsonl`` (the run job's and the batch's
+    progress: step, rows, I_d, mode), or {}."""
+    try:
+        with open(os.path.join(point_dir, OUT_DIR, "log.jsonl"), "rb") as fh:
+            fh.seek(0, os.SEEK_END)
+            fh.seek(max(0, fh.tell() - 16384))
+            tail = fh.read().decode("utf-8", "replace").splitlines()
+    except FileNotFoundError:
+        return {}
+    for line in reversed(tail):
+        try:
+            record = json.loads(line)
+        except ValueError:  # a line cut by the seek, or being written
+            continue
+        if record.get("event") == "report":
+            return record
+    return {}
+
+
 def last_step(point_dir: str) -> str:
     """The progress of the point's latest attempt, e.g. '1200/5000', from the last 'step N/M' log line."""
     log = os.path.join(_batch_dir(point_dir) or point_dir, LOG_FILE)
