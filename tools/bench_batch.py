@@ -33,6 +33,14 @@ def main(argv=None) -> int:
     ap.add_argument("--warmup", type=int, default=200)
     ap.add_argument("-o", dest="overrides", action="append", default=[])
     args = ap.parse_args(argv)
+    from warpdld.cli import resolve_device
+    from warpdld.errors import InputError
+
+    try:
+        args.device = resolve_device(args.device)
+    except InputError as e:
+        print(f"bench_batch: {e}", file=sys.stderr)
+        return 2
     for key, value in (("--steps", args.steps), ("--seeds", args.seeds), ("--replicas", min(args.replicas))):
         if value <= 0:
             print(f"bench_batch: {key}: got {value}, expected > 0", file=sys.stderr)
@@ -41,7 +49,7 @@ def main(argv=None) -> int:
     from warpdld.batch import Batch, ReplicaRun
     from warpdld.builder import build_run
     from warpdld.scene import load_scene
-    from tools.bench_scene import passages
+    from bench_scene import passages  # the script's own folder is on sys.path
 
     runs = []
     for seed in range(args.seeds):

@@ -72,6 +72,14 @@ def main(argv=None):
     ap.add_argument("--friction-scheme", default="vv", choices=("vv", "midpoint"))
     ap.add_argument("--friction-courant", type=float, default=0.0, help="friction_rate · dt (0: production)")
     a = ap.parse_args(argv)
+    from warpdld.cli import resolve_device
+    from warpdld.errors import InputError
+
+    try:
+        a.device = resolve_device(a.device)
+    except InputError as e:
+        print(f"bench_fluid: {e}", file=sys.stderr)
+        return 2
     wp.config.log_level = wp.LOG_WARNING
     wp.init()
     modes = a.modes or [m for m in MODES if wp.get_device(a.device).is_cuda or not m.endswith("graph")]
@@ -90,4 +98,4 @@ def main(argv=None):
 
 
 if __name__ == "__main__":
-    main()
+    sys.exit(main())
