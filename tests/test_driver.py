@@ -233,6 +233,8 @@ def test_cell_run_uses_the_prerun_flow_for_ca_and_resumes_bit_exactly(tmp_path, 
     assert derived["shear_modulus_uN_m"] == pytest.approx(shear * 1e-3 * derived["D_r_um"] / 0.1, rel=1e-9)
     assert derived["steps_per_post_passage"] == pytest.approx(14.0 / derived["U_ave_um_s"] / derived["dt_s"])
     assert analysis["cell_rows_target"] == 28 and analysis["cell_rows_crossed"] == 0  # 2n rows, n = 14
+    # per-row means are undefined before the first row: neither I_d nor l_ave is stored (None is left out)
+    assert "cell_I_d" not in analysis and "cell_l_ave_um" not in analysis
     assert not analysis["cell_verdict_decided"] and 0.0 < analysis["cell_u_rbc_over_U_ave"] < 2.0
     events = [json.loads(line)["event"] for line in open(tmp_path / "full" / "log.jsonl")]
     assert events[0] == "start" and events.count("report") == 2 and events[-1] == "end"

@@ -3,13 +3,16 @@
     python3 tools/run_validation.py --device cuda --out results.jsonl temperature viscosity \
         stream-width:row_shift=2.4 stream-width:row_shift=3.6 [--quick]
 
-Each row gets the keys ``device_name`` (e.g. "NVIDIA H100 80GB HBM3"), ``date``, ``command`` and
-``case_seconds`` besides the case's own. A case that raises is recorded as one failed row with the
+Each row gets the keys ``device_name`` (e.g. "NVIDIA H100 80GB HBM3"), ``date``, ``command``,
+``case_seconds``, ``warpdld_path`` (the package that ran: the checkout or an install) and ``commit``
+(of the checkout it belongs to, when it is one) besides the case's own. A case that raises is recorded as one failed row with the
 error, and the others still run. Exit code: 0 when every row passed, 1 otherwise.
 """
 import argparse
 import datetime
 import json
+import os
+import subprocess
 import sys
 import time
 import traceback
@@ -25,6 +28,23 @@ def parse_case(spec: str):
         except ValueError:
             options[k] = v
     return name, options
+
+
+def provenance() -> dict:
+    """Which warpdld ran (its folder) and, for a checkout, its commit (git, or a COMMIT file beside it)."""
+    import warpdld
+
+    root = os.path.dirname(os.path.dirname(os.path.abspath(warpdld.__file__)))
+    commit = None
+    try:
+        commit = subprocess.run(["git", "-C", root, "rev-parse", "--short", "HEAD"], capture_output=True,
+                                text=True, timeout=10).stdout.strip() or None
+    except (OSError, subprocess.SubprocessError):
+        pass
+    if commit is None and os.path.isfile(os.path.join(root, "COMMIT")):
+        with open(os.path.join(root, "COMMIT")) as fh:
+            commit = (fh.read().split() or [None])[0]
+    return {"warpdld_path": os.path.dirname(os.path.abspath(warpdld.__file__)), "commit": commit}
 
 
 def main(argv=None) -> int:
@@ -43,12 +63,14 @@ def main(argv=None) -> int:
 
     device_name = wp.get_device(args.device).name
     command = " ".join(["python3", "tools/run_validation.py", *(argv if argv is not None else sys.argv[1:])])
+    where = provenance()
     ok = True
     with open(args.out, "a") as out:
         for spec in args.cases:
             name, options = parse_case(spec)
             t0 = time.perf_counter()
-            stamp = {"device_name": device_name, "date": datetime.date.today().isoformat(), "command": command}
+            stamp = {"device_name": device_name, "date": datetime.date.today().isoformat(), "command": command,
+                     **where}
             try:
                 rows = [r.as_dict() for r in get_case(name)(args.device, args.quick, **options)]
             except Exception as e:  # a broken case must not hide the others' results

@@ -701,8 +701,8 @@ def _cell_analysis(scene, meta, vertices, triangles, track, decision, derived, f
     if decision is not None:
         out.update(mode=decision.mode, verdict_decided=decision.decided, verdict_reason=decision.reason or None,
                    rows_crossed=decision.rows, rows_target=decision.rows_target, lane_switches=decision.lane_switches)
-        if decision.rows == 0:  # I_d is a mean shift per row: none before the first row is crossed
-            out["I_d"] = None
+        if decision.rows == 0:  # I_d and l_ave are mean shifts per row: none before the first row is crossed
+            out["I_d"] = out["l_ave_um"] = None
     if len(track) >= 2 and track[-1, 0] > track[0, 0]:
         u_rbc = (track[-1, 1] - track[0, 1]) / (track[-1, 0] - track[0, 0])
         out["u_rbc_um_s"] = float(u_rbc)
