@@ -4,8 +4,9 @@
         stream-width:row_shift=2.4 stream-width:row_shift=3.6 [--quick]
 
 Each row gets the keys ``device_name`` (e.g. "NVIDIA H100 80GB HBM3"), ``date``, ``command``,
-``case_seconds``, ``warpdld_path`` (the package that ran: the checkout or an install) and ``commit``
-(of the checkout it belongs to, when it is one) besides the case's own. A case that raises is recorded as one failed row with the
+``case_seconds``, ``warpdld_path`` (the package that ran) and ``commit`` (of the checkout, or None for
+an installed copy) besides the case's own. The checkout this script sits in comes first on the path,
+so its code runs, not an older installed copy. A case that raises is recorded as one failed row with the
 error, and the others still run. Exit code: 0 when every row passed, 1 otherwise.
 """
 import argparse
@@ -16,6 +17,10 @@ import subprocess
 import sys
 import time
 import traceback
+
+_ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+if os.path.isfile(os.path.join(_ROOT, "warpdld", "__init__.py")):
+    sys.path.insert(0, _ROOT)
 
 
 def parse_case(spec: str):
@@ -36,6 +41,8 @@ def provenance() -> dict:
 
     root = os.path.dirname(os.path.dirname(os.path.abspath(warpdld.__file__)))
     commit = None
+    if not os.path.isfile(os.path.join(root, "pyproject.toml")):  # an installed copy: no commit to name
+        return {"warpdld_path": os.path.dirname(os.path.abspath(warpdld.__file__)), "commit": None}
     try:
         commit = subprocess.run(["git", "-C", root, "rev-parse", "--short", "HEAD"], capture_output=True,
                                 text=True, timeout=10).stdout.strip() or None
