@@ -209,19 +209,22 @@ class _Stop:
             signal.signal(s, h)
 
 
+def velocity_stats(v: np.ndarray, step: int, params, units) -> dict:
+    """The report's time, temperature and mean velocity of moving particles' velocities ``v`` [n, 3]
+    (float64, sim units): the run job's and each batched replica's (``sweep.batch_point``)."""
+    mean_v = v.mean(axis=0)
+    kinetic = params.mass * ((v - mean_v) ** 2).sum(axis=1).mean() / 3.0
+    return {"time_s": step * params.dt * units.time_s, "temperature_kT": kinetic / params.kT,
+            **{f"mean_v{a}_um_s": mean_v[k] * units.velocity_m_s * 1e6 for k, a in enumerate("xyz")}}
+
+
 def _stats_row(sim, units, params, cell_vertices=None) -> dict:
     """Scalars of one report (host copies of the moving particles); ``cell_vertices`` [n, 3] µm: the
     cell's unwrapped vertices of this report (with a cell)."""
     types = sim.model.particle_type.numpy()
     moving = types != WALL
-    v = sim.state.particle_v.numpy()[moving].astype(np.float64)
-    mean_v = v.mean(axis=0)
-    kinetic = params.mass * ((v - mean_v) ** 2).sum(axis=1).mean() / 3.0
-    row = {"time_s": sim.step_count * params.dt * units.time_s, "temperature_kT": kinetic / params.kT,
-           "mean_vx_um_s": mean_v[0] * units.velocity_m_s * 1e6,
-           "mean_vy_um_s": mean_v[1] * units.velocity_m_s * 1e6,
-           "mean_vz_um_s": mean_v[2] * units.velocity_m_s * 1e6,
-           "density_max_over_n": float(sim.state.particle_density.numpy()[moving].max() / params.number_density)}
+    row = velocity_stats(sim.state.particle_v.numpy()[moving].astype(np.float64), sim.step_count, params, units)
+    row["density_max_over_n"] = float(sim.state.particle_density.numpy()[moving].max() / params.number_density)
     if sim.walls is not None:
         w = sim.walls.report(sim)
         row.update(reflections=w["reflections"], reflection_fallbacks=w["reflection_fallbacks"],
@@ -487,16 +490,10 @@ def _run_job(scene, out_dir, device, resume, flow_cache, log) -> int:
         writer = H5Writer.resume(h5_path, ck["step"])
         _stage(f"resumed at step {ck['step']}")
     else:
-        writer = H5Writer(h5_path, scene_to_dict(scene), units.as_dict(), derived)
-        for name, mesh in meta["meshes"].items():
-            writer.write_static(f"walls/{name}", vertices_um=np.asarray(mesh.vertices, np.float32),
-                                triangles=np.asarray(mesh.faces, np.int32))
-        if cells is not None:
-            x0 = cells.unwrapped_vertices(sim)[0]
-            writer.write_static("cell", triangles=cells.triangles, initial_vertices_um=x0.astype(np.float32))
+        x0 = cells.unwrapped_vertices(sim)[0] if cells is not None else None
+        writer = new_output(h5_path, scene, meta, derived, flow_info, x0)
+        if x0 is not None:
             track = np.array([[0.0, *x0.mean(axis=0)[:2]]])
-        if flow_info is not None:
-            writer.write_attrs("analysis", **{f"prerun_{k}": v for k, v in flow_info["measured"].items()})
     last_raw = sampler.raw() if sampler is not None else None
     # resumed, the next report's flow window begins at the last report, not at the checkpoint
     if resume and last_raw is not None and "report_window/sums" in arrays:
@@ -567,12 +564,10 @@ def _run_job(scene, out_dir, device, resume, flow_cache, log) -> int:
                     if judged:
                         decision = verdict(track[:, 1], track[:, 2], meta["geometry"].post_centre_um, g.spacing_um,
                                            g.row_shift_um, rows_target, zigzag_periods=1 if scene.run.verdict else 0)
-                        d = decision.displacement
                         travelled = (track[-1, 1] - track[0, 1]) / g.spacing_um
                         rows0 = travelled if rows0 is None else rows0
                         rate = (travelled - rows0) / max(time.perf_counter() - t0, 1e-9)
-                        progress.update(rows=decision.rows, rows_target=rows_target, lane_switches=decision.lane_switches,
-                                        I_d=d.i_d if d is not None and decision.rows > 0 else None, mode=decision.mode,
+                        progress.update(verdict_progress(decision),
                                         eta_s=(rows_target - travelled) / rate if rate > 0 else None)
                     elif total is not None:
                         progress["eta_s"] = (total - s) / max(progress["steps_per_s"], 1e-9)
@@ -603,10 +598,7 @@ def _run_job(scene, out_dir, device, resume, flow_cache, log) -> int:
                       f"development), after this run's last step {sim.step_count}; run longer or set "
                       f"output.flow_average_start_step", flush=True)
             if cells is not None:
-                frames = writer.read("fields/cell") if "cell" in scene.output.fields else {}
-                summary = _cell_analysis(scene, meta, frames.get("vertices_um"), cells.triangles, track, decision,
-                                         derived, frame_steps=frames.get("step"))
-                writer.write_attrs("analysis", **{f"cell_{k}": v for k, v in summary.items() if v is not None})
+                summary = write_cell_summary(writer, scene, meta, cells.triangles, track, decision, derived)
                 print(_format_summary(summary), flush=True)
                 log({"event": "end", "step": sim.step_count, "summary": summary})
     finally:
@@ -663,6 +655,40 @@ def _format_summary(s: dict) -> str:
             f"u_RBC/U_ave {num('u_rbc_over_U_ave')}, θ mean {num('theta_mean_deg')}°, W_eff mean {num('w_eff_mean')} "
             f"(b0 c0 of the paper), d_far {num('d_far_mean_um')} µm, d_close {num('d_close_mean_um')} µm\n"
             "cell: " + json.dumps(s))
+
+
+def new_output(path: str, scene, meta, derived: dict, flow_info, cell_vertices=None) -> H5Writer:
+    """A new out.h5 as a run starts it: the scene, units and derived numbers, the walls' meshes, the
+    cell's triangles and start vertices ``cell_vertices`` [V, 3] µm (with a cell), the pre-run's
+    measured flow (with one). The run job's and each batched point's (``sweep.batch_point``)."""
+    writer = H5Writer(path, scene_to_dict(scene), meta["units"].as_dict(), derived)
+    for name, mesh in meta["meshes"].items():
+        writer.write_static(f"walls/{name}", vertices_um=np.asarray(mesh.vertices, np.float32),
+                            triangles=np.asarray(mesh.faces, np.int32))
+    if cell_vertices is not None:
+        writer.write_static("cell", triangles=meta["cells"].triangles,
+                            initial_vertices_um=np.asarray(cell_vertices, np.float32))
+    if flow_info is not None:
+        writer.write_attrs("analysis", **{f"prerun_{k}": v for k, v in flow_info["measured"].items()})
+    return writer
+
+
+def verdict_progress(decision) -> dict:
+    """The verdict's fields of a report record (``log.jsonl``): rows, target, lane switches, the
+    running I_d (None before the first row) and mode."""
+    d = decision.displacement
+    return {"rows": decision.rows, "rows_target": decision.rows_target, "lane_switches": decision.lane_switches,
+            "I_d": float(d.i_d) if d is not None and decision.rows > 0 else None, "mode": decision.mode}
+
+
+def write_cell_summary(writer: H5Writer, scene, meta, triangles, track, decision, derived) -> dict:
+    """The cell's summary (``_cell_analysis`` over the file's frames) stored as ``/analysis`` ``cell_*``;
+    returned."""
+    frames = writer.read("fields/cell") if "cell" in scene.output.fields else {}
+    summary = _cell_analysis(scene, meta, frames.get("vertices_um"), triangles, track, decision, derived,
+                             frame_steps=frames.get("step"))
+    writer.write_attrs("analysis", **{f"cell_{k}": v for k, v in summary.items() if v is not None})
+    return summary
 
 
 def _cell_analysis(scene, meta, vertices, triangles, track, decision, derived, frame_steps=None) -> dict:

@@ -33,10 +33,10 @@ CHECKPOINT = "checkpoint.ckpt"
 
 
 def _open_output(point_dir: str, run, derived: dict, sim, r: int, resume_step: int | None):
-    """Replica r's out.h5: created as the run job creates it (walls, the cell's triangles and start
-    vertices), or reopened and cut back to ``resume_step``."""
+    """Replica r's out.h5: created as the run job creates it (``driver.new_output``), or reopened and
+    cut back to ``resume_step``."""
+    from ..driver import new_output
     from ..io.h5 import H5Writer
-    from ..scene import scene_to_dict
 
     out = os.path.join(point_dir, ws.OUT_DIR)
     path = os.path.join(out, run.scene.output.h5_name)
@@ -45,20 +45,13 @@ def _open_output(point_dir: str, run, derived: dict, sim, r: int, resume_step: i
     os.makedirs(out, exist_ok=True)
     if os.path.exists(path):  # from an attempt that ended before the batch's first checkpoint
         os.remove(path)
-    writer = H5Writer(path, scene_to_dict(run.scene), run.meta["units"].as_dict(), derived)
-    for name, mesh in run.meta["meshes"].items():
-        writer.write_static(f"walls/{name}", vertices_um=np.asarray(mesh.vertices, np.float32),
-                            triangles=np.asarray(mesh.faces, np.int32))
-    x0 = sim.cells.unwrapped_vertices(sim)[r]
-    writer.write_static("cell", triangles=sim.cells.triangles, initial_vertices_um=x0.astype(np.float32))
-    if run.flow_info is not None:
-        writer.write_attrs("analysis", **{f"prerun_{k}": v for k, v in run.flow_info["measured"].items()})
-    return writer
+    return new_output(path, run.scene, run.meta, derived, run.flow_info, sim.cells.unwrapped_vertices(sim)[r])
 
 
 def _replica_stats(sim, runs, step: int, x: np.ndarray) -> list[dict]:
-    """Per replica, the run job's report scalars of its own moving particles: time, temperature,
-    mean velocity, the cell's centre (``x``: unwrapped vertices [R, V, 3] µm)."""
+    """Per replica, the run job's report scalars of its own moving particles (``driver.velocity_stats``)
+    and its cell's centre (``x``: unwrapped vertices [R, V, 3] µm)."""
+    from ..driver import velocity_stats
     from ..kernels.particle_types import WALL
 
     m = sim.model
@@ -66,13 +59,8 @@ def _replica_stats(sim, runs, step: int, x: np.ndarray) -> list[dict]:
     v = sim.state.particle_v.numpy().astype(np.float64)
     rows = []
     for r, run in enumerate(runs):
-        params, units = run.meta["params"], run.meta["units"]
-        vr = v[(replica == r) & (types != WALL)]
-        mean = vr.mean(axis=0)
         centre = x[r].mean(axis=0)
-        rows.append({"time_s": step * params.dt * units.time_s,
-                     "temperature_kT": params.mass * ((vr - mean) ** 2).sum(axis=1).mean() / 3.0 / params.kT,
-                     **{f"mean_v{a}_um_s": mean[k] * units.velocity_m_s * 1e6 for k, a in enumerate("xyz")},
+        rows.append({**velocity_stats(v[(replica == r) & (types != WALL)], step, run.meta["params"], run.meta["units"]),
                      **{f"cell_{a}_um": centre[k] for k, a in enumerate("xyz")}})
     return rows
 
@@ -80,14 +68,11 @@ def _replica_stats(sim, runs, step: int, x: np.ndarray) -> list[dict]:
 def _finish(point_dir: str, batch, r: int, writer, track, decision, derived: dict, t0: float, device: str,
             resumed: bool, names: list[str]):
     """Replica r's end: the run job's cell summary into its out.h5, the XDMF sidecar, the done marker."""
-    from ..driver import _cell_analysis
+    from ..driver import write_cell_summary
     from ..io.xdmf import write_xdmf
 
     run = batch.runs[r]
-    frames = writer.read("fields/cell") if "cell" in run.scene.output.fields else {}
-    summary = _cell_analysis(run.scene, run.meta, frames.get("vertices_um"), batch.cells.triangles,
-                             np.asarray(track), decision, derived, frame_steps=frames.get("step"))
-    writer.write_attrs("analysis", **{f"cell_{k}": v for k, v in summary.items() if v is not None})
+    write_cell_summary(writer, run.scene, run.meta, batch.cells.triangles, np.asarray(track), decision, derived)
     writer.close()
     out = os.path.join(point_dir, ws.OUT_DIR)
     write_xdmf(os.path.join(out, run.scene.output.h5_name))
@@ -102,7 +87,7 @@ def run_batch_points(batch_dir: str, point_dirs: list[str], device: str, flow_ca
     """Run (or resume) the points of one batch; see the module docstring."""
     from ..batch import Batch, build_replica, replica_verdict
     from ..cli import _init_warp, resolve_device
-    from ..driver import _json_log, _Stop, derived_numbers, run_length
+    from ..driver import _json_log, _Stop, derived_numbers, run_length, verdict_progress
     from ..errors import InputError
     from ..io.checkpoint import load_checkpoint, save_checkpoint
     from ..scene import load_scene
@@ -185,10 +170,7 @@ def run_batch_points(batch_dir: str, point_dirs: list[str], device: str, flow_ca
                     if finished[r]:
                         continue
                     v = replica_verdict(run, np.asarray(tracks[r]))
-                    d_ = v.displacement
-                    logs[r]({"event": "report", "step": s, "time_s": s * dt_s, "rows": v.rows,
-                             "rows_target": v.rows_target, "lane_switches": v.lane_switches,
-                             "I_d": float(d_.i_d) if d_ is not None and v.rows > 0 else None, "mode": v.mode})
+                    logs[r]({"event": "report", "step": s, "time_s": s * dt_s, **verdict_progress(v)})
                     if v.decided or (limits[r] is not None and s >= limits[r]):
                         _finish(d, batch, r, writers[r], tracks[r], v, derived[r], t0, dev, resumed, names)
                         finished[r] = True
