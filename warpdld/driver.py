@@ -481,11 +481,11 @@ def _run_job(scene, out_dir, device, resume, flow_cache, log) -> int:
     sampler, gap_sampler = sim.samplers.get("sampler"), sim.samplers.get("gap_sampler")
     track = np.zeros((0, 3))  # (time [s], x, y [µm]) of the cell's vertex mean, one row per report
     if resume:
-        missing = sorted(set(sim.state_dict_keys()) - set(arrays))
-        if missing:
-            raise InputError("--resume", out_dir, f"a checkpoint holding every array of this run (lacks "
-                             f"{', '.join(missing[:3])}: written by an older warpdld?)")
-        sim.load_state_dict(arrays)  # the samplers' averaging windows begin where the first run put them
+        try:  # the samplers' averaging windows begin where the first run put them
+            sim.load_state_dict(arrays)
+        except KeyError as e:  # load_state_dict names the missing arrays
+            raise InputError("--resume", out_dir, f"a checkpoint holding every array of this run ({e.args[0]}: "
+                             "written by an older warpdld?)") from None
         track = arrays.get("verdict/track", track)
         writer = H5Writer.resume(h5_path, ck["step"])
         _stage(f"resumed at step {ck['step']}")

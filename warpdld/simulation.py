@@ -281,7 +281,7 @@ class Simulation:
         naming the missing arrays, ``ValueError`` on other seeds."""
         missing = sorted(set(self.state_dict_keys()) - set(d))
         if missing:
-            raise KeyError(f"state dict lacks {', '.join(missing[:3])}" + (" ..." if len(missing) > 3 else ""))
+            raise KeyError(f"lacks {', '.join(missing[:3])}" + (" ..." if len(missing) > 3 else ""))
         saved = [int(v) for v in np.asarray(d["seeds"]).reshape(-1)]
         if saved != self.seeds:
             raise ValueError(f"checkpoint seeds {saved} differ from the simulation's {self.seeds}")
