@@ -33,14 +33,9 @@ def main(argv=None) -> int:
     ap.add_argument("--warmup", type=int, default=200)
     ap.add_argument("-o", dest="overrides", action="append", default=[])
     args = ap.parse_args(argv)
-    from warpdld.cli import resolve_device
-    from warpdld.errors import InputError
+    from warpdld.cli import tool_device
 
-    try:
-        args.device = resolve_device(args.device)
-    except InputError as e:
-        print(f"bench_batch: {e}", file=sys.stderr)
-        return 2
+    args.device = tool_device(args.device, "bench_batch")
     for key, value in (("--steps", args.steps), ("--seeds", args.seeds), ("--replicas", min(args.replicas))):
         if value <= 0:
             print(f"bench_batch: {key}: got {value}, expected > 0", file=sys.stderr)

@@ -72,14 +72,9 @@ def main(argv=None):
     ap.add_argument("--friction-scheme", default="vv", choices=("vv", "midpoint"))
     ap.add_argument("--friction-courant", type=float, default=0.0, help="friction_rate · dt (0: production)")
     a = ap.parse_args(argv)
-    from warpdld.cli import resolve_device
-    from warpdld.errors import InputError
+    from warpdld.cli import tool_device
 
-    try:
-        a.device = resolve_device(a.device)
-    except InputError as e:
-        print(f"bench_fluid: {e}", file=sys.stderr)
-        return 2
+    a.device = tool_device(a.device, "bench_fluid")
     wp.config.log_level = wp.LOG_WARNING
     wp.init()
     modes = a.modes or [m for m in MODES if wp.get_device(a.device).is_cuda or not m.endswith("graph")]

@@ -62,14 +62,9 @@ def main(argv=None) -> int:
     ap.add_argument("--warmup", type=int, default=400)
     ap.add_argument("-o", dest="overrides", action="append", default=[])
     args = ap.parse_args(argv)
-    from warpdld.cli import resolve_device
-    from warpdld.errors import InputError
+    from warpdld.cli import tool_device
 
-    try:
-        args.device = resolve_device(args.device)
-    except InputError as e:
-        print(f"bench_scene: {e}", file=sys.stderr)
-        return 2
+    args.device = tool_device(args.device, "bench_scene")
     if args.steps <= 0:
         print(f"bench_scene: --steps: got {args.steps}, expected > 0", file=sys.stderr)
         return 2

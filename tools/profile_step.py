@@ -26,14 +26,9 @@ def main(argv=None) -> int:
     ap.add_argument("--steps", type=int, default=100)
     ap.add_argument("-o", dest="overrides", action="append", default=[])
     args = ap.parse_args(argv)
-    from warpdld.cli import resolve_device
-    from warpdld.errors import InputError
+    from warpdld.cli import tool_device
 
-    try:
-        args.device = resolve_device(args.device)
-    except InputError as e:
-        print(f"profile_step: {e}", file=sys.stderr)
-        return 2
+    args.device = tool_device(args.device, "profile_step")
     from warpdld.builder import build
     from warpdld.scene import load_scene
     from warpdld.simulation import Simulation

@@ -25,15 +25,10 @@ def main(argv=None) -> int:
     wp.config.quiet = True
     import warpdld.cells as cells
     import warpdld.fluid as fluid
-    from warpdld.cli import resolve_device
-    from warpdld.errors import InputError
+    from warpdld.cli import tool_device
     from warpdld.validate.cells import cell_in_fluid
 
-    try:
-        device = resolve_device(args.device)
-    except InputError as e:
-        print(f"scan_added_friction: {e}", file=sys.stderr)
-        return 2
+    device = tool_device(args.device, "scan_added_friction")
     # the builder's defaults, replaced for this process only
     coupling = cells.CouplingSettings(exponent=args.exponent)
     cells.add_cells.__kwdefaults__["coupling"] = coupling

@@ -117,6 +117,16 @@ def resolve_device(arg: str | None, key: str = "--device") -> str:
     return f"cuda:{index}"
 
 
+def tool_device(arg: str | None, prog: str) -> str:
+    """:func:`resolve_device` for the ``tools/`` scripts: a bad device is one line on stderr, naming
+    the script, and exit 2."""
+    try:
+        return resolve_device(arg)
+    except InputError as e:
+        print(f"{prog}: {e}", file=sys.stderr)
+        raise SystemExit(2) from None
+
+
 def _init_warp():
     """Initialise Warp without its banner and without the native "no CUDA driver" line on stderr, so
     that an error stays one line; the devices found are what ``info`` and device errors report."""
