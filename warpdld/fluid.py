@@ -28,10 +28,10 @@ from warpdld.units import K_B, UnitSystem
 FRICTION_COURANT = 1.5
 #: (friction_rate + the added explicit friction) · dt next to a membrane (``SDPDParams.with_added_friction``):
 #: the sum of the fluid's and the coupling's friction rates. Measured on the quick cell-in-fluid box
-#: (docs/fluid.md, "Time step"): membrane temperature 1.010 (sum 1.5), 1.011 ± 0.002 (1.8, 3000 steps),
-#: 1.027 (2.0: the stability edge 2.07 is near); the bulk fluid stays at its own FRICTION_COURANT or
-#: below. 1.8 keeps the membrane within 1.5 % of k_BT.
-ADDED_FRICTION_COURANT = 1.8
+#: (docs/fluid.md, "Time step"): membrane temperature 1.010 (sum 1.5), 1.011 ± 0.002 (1.8), 1.013 ± 0.002
+#: (1.85), 1.017 ± 0.003 (1.9; 3000 steps each), 1.027 (2.0: the stability edge 2.07 is near); the bulk
+#: fluid stays at its own FRICTION_COURANT or below. 1.85 keeps the membrane within 1.5 % of k_BT.
+ADDED_FRICTION_COURANT = 1.85
 #: background pressure ratio p(d0)/p0 of the default EOS: 0, i.e. b = p0 (p = p0[(d/d0)^α − 1]). With
 #: b = 0 the large positive pressure orders the stiff fluid: it ages and crystallises (fcc) and the
 #: latent heat kept T_kin 2–6 % above k_BT (docs/fluid.md, "Temperature excess").
