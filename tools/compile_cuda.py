@@ -6,13 +6,13 @@ Usage:
 Warp ships NVRTC inside its own library, so CUDA code generation and compilation need no driver: this
 finds the CUDA compile errors (a tile API used wrongly, a type that only the CUDA code path checks)
 that a GPU run would meet, before any GPU time is spent. Each scene (default: the flow-only and the
-RBC cell) is built on the CPU at a tiny size with the same kernel variants (``wp.static`` flags of the
-scene's kinds of particles) and stepped, so that its unique-module kernels exist; then every Warp
-module then known (the package's kernel files, its validation cases' module-level kernels, the
-scenes' unique kernels) is compiled for ``sm_ARCH``. ``--cache DIR`` writes the CUDA binaries in Warp's
-kernel-cache layout (``WARP_CACHE_PATH=DIR`` on the GPU machine may reuse them; a module whose hash
-differs there is compiled there as usual). Prints one line per failing module, a JSON summary, and
-exits 1 when any module failed to compile.
+RBC cell) is built on the CPU (a DLD cell at a tiny size, with the same kernel variants: the
+``wp.static`` flags follow the scene's kinds of particles) and stepped, so that its unique-module
+kernels exist; then every Warp module then known (the package's kernel files, the scenes' unique
+kernels, Warp's own utilities) is compiled for ``sm_ARCH``. ``--cache DIR`` writes the CUDA binaries
+in Warp's kernel-cache layout (``WARP_CACHE_PATH=DIR`` on the GPU machine may reuse them; a module
+whose hash differs there is compiled there as usual). Prints one line per failing module, a JSON
+summary, and exits 1 when any module failed to compile.
 """
 import argparse
 import importlib
@@ -34,13 +34,15 @@ TINY = ["geometry.spacing_um=16.0", "geometry.post_diameter_um=5.0", "geometry.r
 
 
 def exercise(scene_path: str, steps: int):
-    """Build the scene tiny on the CPU and step it, so that its factory-made kernels exist."""
+    """Build the scene on the CPU and step it, so that its factory-made kernels exist: a DLD cell at a
+    tiny size (same kinds of particles, so the same kernel variants), other scenes as they are."""
     from warpdld.builder import build_simulation
     from warpdld.scene import load_scene
 
-    overrides = TINY if "cells" in Path(scene_path).read_text() else TINY[:5]
-    sim = build_simulation(load_scene(scene_path, overrides), "cpu")
-    sim.run(steps)
+    scene = load_scene(scene_path)
+    if scene.geometry.kind == "dld":
+        scene = load_scene(scene_path, TINY if scene.cells.count else TINY[:5])
+    build_simulation(scene, "cpu").run(steps)
 
 
 def import_all():
