@@ -22,7 +22,7 @@ reflect" phases, split around the force evaluation so forces see the new positio
 
 Rebuild decision: every step a kernel sets a device flag when max |x − x_ref| > skin/2, and
 ``wp.capture_if`` runs the rebuild on that flag: on the host outside a graph (CPU, or CUDA uncaptured),
-as a conditional node inside captured CUDA graphs. The rebuild (cell reordering, counting-sort cell
+as a conditional node inside captured CUDA graphs (or Warp's CPU graphs). The rebuild (cell reordering, counting-sort cell
 list, Verlet list) allocates nothing and reads nothing back, so a captured block of ``graph_steps``
 steps runs with no host round trip, and it makes exactly the decisions the uncaptured steps would:
 a run is bitwise the same captured or not, and reproducible from its seed.
@@ -60,7 +60,8 @@ class Simulation:
             replicas gives one per replica (a sequence): replica r then draws the numbers of its
             run alone with seed[r] (its particle ids are replica-local).
         cell_reorder: permute particle arrays into cell order at each list rebuild (faster on GPUs).
-        graph_steps: steps per captured CUDA graph in ``run`` (0: no capture).
+        graph_steps: steps per captured graph in ``run`` (0: no capture; None: 50 on CUDA, 0 on the CPU,
+            where Warp's CPU graphs (APIC) give the same results but no speed; tests use them).
         walls: ``warpdld.walls.Walls`` of the solids, near-wall forces and drive (or None).
         cells: ``warpdld.cells.CellsInFluid`` whose membrane vertices are the particle tail (or None).
         meta: the builder's facts about the scene (units, geometry, meshes, report; ``builder.build``).
@@ -76,7 +77,7 @@ class Simulation:
     """
 
     def __init__(self, model: Model, state: State, params, device=None, seed: int = 0,
-                 cell_reorder: bool = True, graph_steps: int = 50, walls=None, cells=None, meta=None,
+                 cell_reorder: bool = True, graph_steps: int | None = None, walls=None, cells=None, meta=None,
                  density_ref=None):
         self.model, self.state, self.params = model, state, params
         self.device = wp.get_device(device if device is not None else model.device)
@@ -88,7 +89,7 @@ class Simulation:
         self.replica_seed = wp.array(np.array([v & 0xFFFFFFFF for v in self.seeds], np.uint32), dtype=wp.uint32,
                                      device=self.device)
         self.cell_reorder = bool(cell_reorder)
-        self.graph_steps = int(graph_steps) if self.device.is_cuda else 0
+        self.graph_steps = (50 if self.device.is_cuda else 0) if graph_steps is None else int(graph_steps)
         self.walls, self.cells, self.meta = walls, cells, meta if meta is not None else {}
         self.samplers: dict = {}
         self.coefficients = params.coefficients(self.seed)
