@@ -51,7 +51,11 @@ def alone(flows):
 def test_each_replica_is_bitwise_its_run_alone(alone, flows):
     batch = Batch([build_replica(scene(*p), DEVICE, flows, log=lambda m: None) for p in POINTS], DEVICE)
     assert batch.bitwise_alone == [True, True]
+    # the batch runs as captured graphs (Warp's CPU graphs on the CPU), its replicas' own list rebuilds
+    # and the freeze below inside and between them; each alone run is uncaptured on the CPU
+    batch.sim.graph_steps = 10
     batch.sim.run(STEPS)
+    assert batch.sim._graph is not None
     builds = [sim.neighbours.builds for sim in alone]
     # the replicas rebuilt their lists at different steps (the batch's count, their union, exceeds
     # each one's), so the per-replica rebuild is what keeps each one's sums in its alone order
