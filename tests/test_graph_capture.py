@@ -2,8 +2,8 @@
 DLD cell (a sampler joining after the first capture) and the cell in the DLD flow (walls, membrane,
 bounce, drive, samplers: the whole step). On CUDA these are CUDA graphs with conditional nodes; on the
 CPU Warp records the same launches as a CPU graph (APIC), which skips every kernel while it records, so
-a step that read anything back to the host, or allocated, inside a block would differ from the
-uncaptured run here too. ``WARPDLD_TEST_DEVICE=cuda:0`` runs them on a GPU."""
+a step whose host code used a device value inside a block (read it back to decide, say) would
+differ from the uncaptured run here too. ``WARPDLD_TEST_DEVICE=cuda:0`` runs them on a GPU."""
 import os
 
 import numpy as np
