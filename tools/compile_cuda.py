@@ -15,8 +15,10 @@ whose hash differs there is compiled there as usual). Prints one line per failin
 summary, and exits 1 when any module failed to compile.
 """
 import argparse
+import concurrent.futures
 import importlib
 import json
+import os
 import pkgutil
 import sys
 import tempfile
@@ -81,17 +83,25 @@ def main(argv=None) -> int:
 
     from warp._src.context import user_modules
 
-    failed, compiled, t0 = [], 0, time.perf_counter()
-    for name, module in sorted(user_modules.items()):
-        if not module.kernels:
-            continue
+    modules = [(name, m) for name, m in sorted(user_modules.items()) if m.kernels]
+
+    def compile_one(item):
+        name, module = item
         try:
             module._compile(None, output_arch=args.arch)
-            compiled += 1
+            return name, None
         except Exception as e:  # report every failing module, not only the first
-            first = str(e).strip().splitlines()[0] if str(e).strip() else type(e).__name__
-            failed.append(name)
-            print(f"FAILED {name}: {first}")
+            return name, (str(e).strip().splitlines() or [type(e).__name__])[0]
+
+    # Warp generates code under a lock and runs NVRTC outside it: threads compile modules side by side
+    t0 = time.perf_counter()
+    with concurrent.futures.ThreadPoolExecutor(max_workers=os.cpu_count() or 1) as pool:
+        results = list(pool.map(compile_one, modules))
+    failed = [name for name, error in results if error is not None]
+    for name, error in results:
+        if error is not None:
+            print(f"FAILED {name}: {error}")
+    compiled = len(results) - len(failed)
     summary = {"arch": args.arch, "modules_compiled": compiled, "failed": failed,
                "seconds": round(time.perf_counter() - t0, 1), "warp": wp.config.version,
                "warpdld_path": str(Path(warpdld.__file__).parent), "cache": wp.config.kernel_cache_dir}
