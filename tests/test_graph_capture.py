@@ -39,4 +39,3 @@ def test_captured_blocks_with_in_graph_rebuilds_equal_uncaptured_steps():
     assert captured.neighbours.builds == plain.neighbours.builds
     for name in ("particle_x", "particle_v", "particle_omega"):
         assert np.array_equal(getattr(captured.state, name).numpy(), getattr(plain.state, name).numpy()), name
-
