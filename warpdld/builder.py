@@ -14,13 +14,11 @@ of the tiling with signed distance d becomes fluid for d ≥ 0 and a frozen WALL
 from __future__ import annotations
 
 import dataclasses
-import hashlib
-import json
 import math
-import os
 
 import numpy as np
 
+from .disk_cache import cached_arrays
 from .errors import InputError
 from .fluid import choose_parameters
 from .geometry import SolidGeometry
@@ -30,7 +28,6 @@ from .walls import Walls, WallSettings
 
 _BLOCK_TARGET_UM = 5.0  # block edge aimed at: > 2 (cutoff + skin), small enough to equilibrate fast
 _BLOCK_STEPS = 1000  # steps of equilibration of a block: ~20 velocity relaxation times
-_BLOCKS: dict[str, tuple[np.ndarray, float]] = {}
 
 
 def fluid_parameters(scene):
@@ -151,34 +148,24 @@ def equilibrated_block(params, lengths, shift: float, seed: int, device):
 
     key_data = {"params": dataclasses.asdict(params), "lengths": list(lengths), "shift": shift, "seed": seed,
                 "steps": _BLOCK_STEPS, "version": 2}
-    key = hashlib.sha256(json.dumps(key_data, sort_keys=True).encode()).hexdigest()[:20]
-    if key in _BLOCKS:
-        return _BLOCKS[key]
-    cache_dir = os.environ.get("WARPDLD_CACHE", os.path.join(os.path.expanduser("~"), ".cache", "warpdld"))
-    path = os.path.join(cache_dir, f"block_{key}.npz")
-    if os.path.isfile(path):
-        with np.load(path) as data:
-            _BLOCKS[key] = (data["x"], float(data["mean_density"]))
-        return _BLOCKS[key]
-    rng = np.random.default_rng(seed)
-    x = random_packing(lengths, shift, params.number_density, rng)
-    model = make_model(np.full(len(x), FLUID_OUTER, np.int32), params.mass, params.inertia, lengths, shift=shift,
-                       device=device)
-    state = make_state(x, rng.normal(0.0, math.sqrt(params.kT / params.mass), x.shape), np.zeros_like(x),
-                       device=device)
-    current = params
-    for _ in range(2):
-        sim = Simulation(model, state, current, device=device, seed=seed, cell_reorder=False)
-        sim.run(_BLOCK_STEPS // 2)
-        mean_density = float(np.mean(state.particle_density.numpy()))
-        current = calibrated_parameters(params, mean_density)
-    x = state.particle_x.numpy().astype(np.float64)
-    os.makedirs(cache_dir, exist_ok=True)
-    tmp = f"{path}.{os.getpid()}.tmp.npz"
-    np.savez(tmp, x=x, mean_density=mean_density, key=json.dumps(key_data))
-    os.replace(tmp, path)
-    _BLOCKS[key] = (x, mean_density)
-    return _BLOCKS[key]
+
+    def relax_block():
+        rng = np.random.default_rng(seed)
+        x = random_packing(lengths, shift, params.number_density, rng)
+        model = make_model(np.full(len(x), FLUID_OUTER, np.int32), params.mass, params.inertia, lengths, shift=shift,
+                           device=device)
+        state = make_state(x, rng.normal(0.0, math.sqrt(params.kT / params.mass), x.shape), np.zeros_like(x),
+                           device=device)
+        current = params
+        for _ in range(2):
+            sim = Simulation(model, state, current, device=device, seed=seed, cell_reorder=False)
+            sim.run(_BLOCK_STEPS // 2)
+            mean_density = float(np.mean(state.particle_density.numpy()))
+            current = calibrated_parameters(params, mean_density)
+        return {"x": state.particle_x.numpy().astype(np.float64), "mean_density": np.float64(mean_density)}
+
+    block = cached_arrays("block", key_data, relax_block)
+    return block["x"], float(block["mean_density"])
 
 
 def calibrated_parameters(params, mean_density: float):

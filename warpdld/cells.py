@@ -42,6 +42,7 @@ import math
 import numpy as np
 import warp as wp
 
+from .disk_cache import array_digest, cached_arrays, source_digest
 from .errors import InputError
 from .kernels.membrane_bounce import MembraneBounce
 from .kernels.membrane_coupling import coupling_friction_rate, friction_for_no_slip, make_coefficients
@@ -96,6 +97,11 @@ def load_cell_mesh(spec: str) -> RBCMesh:
 #: quick rbc-shape case: semi-axes within 0.1 % of the fully relaxed ones).
 RELAX_FORCE_TOLERANCE = 1e-2
 RELAX_MAX_STEPS = 20000
+#: The code a relaxed shape depends on (its cache key).
+RELAX_SOURCES = ("warpdld.cells", "warpdld.membrane", "warpdld.kernels.membrane_forces",
+                 "warpdld.kernels.membrane_wlc", "warpdld.kernels.membrane_bending",
+                 "warpdld.kernels.membrane_area_volume", "warpdld.kernels.membrane_moduli",
+                 "warpdld.kernels.membrane_viscosity", "warpdld.kernels.membrane_cells")
 
 
 def relaxed_shape(vertices: np.ndarray, mesh: RBCMesh, physical: MembraneParameters, units, area_um2: float,
@@ -104,15 +110,26 @@ def relaxed_shape(vertices: np.ndarray, mesh: RBCMesh, physical: MembraneParamet
     starts at rest in its own model's shape, not in the mesh file's (for the shipped mesh W_eff would
     relax by about 7 % in the first milliseconds of a run otherwise). The shape depends on the moduli
     only through their ratios, which the Ca rule keeps, so it is relaxed at Table I's µ, where the
-    force tolerance is calibrated."""
+    force tolerance is calibrated. The result is cached (``warpdld.disk_cache``: about 14 s of FIRE per
+    build otherwise, the same for every point of a sweep), keyed by the meshes, the parameters and the
+    membrane code."""
     at_table_i = physical.with_shear_modulus(MembraneParameters().shear_modulus)
-    model = MembraneModel(mesh, at_table_i.to_sim(units, mean_bond_length0(mesh), area_um2=area_um2), device="cpu",
-                          dtype=wp.float64, area0=area_um2, volume0=volume_um3)
-    result = relax_fire(model, vertices, None, RELAX_MAX_STEPS, RELAX_FORCE_TOLERANCE)
-    if result.max_force >= RELAX_FORCE_TOLERANCE:
+    sim = at_table_i.to_sim(units, mean_bond_length0(mesh), area_um2=area_um2)
+
+    def relax():
+        model = MembraneModel(mesh, sim, device="cpu", dtype=wp.float64, area0=area_um2, volume0=volume_um3)
+        result = relax_fire(model, vertices, None, RELAX_MAX_STEPS, RELAX_FORCE_TOLERANCE)
+        return {"x": result.x, "max_force": np.float64(result.max_force)}
+
+    key = {"vertices": array_digest(vertices, mesh.stress_free, mesh.triangles), "membrane": repr(sim),
+           "area_um2": area_um2, "volume_um3": volume_um3, "steps": RELAX_MAX_STEPS,
+           "tolerance": RELAX_FORCE_TOLERANCE, "code": source_digest(*RELAX_SOURCES)}
+    result = cached_arrays("relaxed_cell", key, relax)
+    max_force = float(result["max_force"])
+    if max_force >= RELAX_FORCE_TOLERANCE:
         raise InputError("cells.mesh", "(its shape)", f"a membrane that relaxes within {RELAX_MAX_STEPS} FIRE "
-                         f"steps (largest force left {result.max_force:.3g} k_BT/µm)")
-    return result.x
+                         f"steps (largest force left {max_force:.3g} k_BT/µm)")
+    return result["x"]
 
 
 def place_cell(mesh: RBCMesh, area_um2: float, center_um, orientation_deg,

@@ -37,6 +37,8 @@ import os
 
 import numpy as np
 
+from .disk_cache import cache_root
+
 #: Seed of the pre-run's fluid block, velocities and noise (the cache is independent of run.seed).
 PRERUN_SEED = 7001
 #: Version of what a cache file holds; bump it when the arrays or their meaning change.
@@ -54,8 +56,7 @@ def needs_prerun(scene) -> bool:
 
 def default_cache_dir() -> str:
     """``$WARPDLD_CACHE/flows`` (default ``~/.cache/warpdld/flows``), beside the builder's blocks."""
-    root = os.environ.get("WARPDLD_CACHE", os.path.join(os.path.expanduser("~"), ".cache", "warpdld"))
-    return os.path.join(root, "flows")
+    return os.path.join(cache_root(), "flows")
 
 
 def flow_only_scene(scene):

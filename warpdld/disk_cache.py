@@ -1,0 +1,79 @@
+"""Results that take seconds to compute and depend only on their inputs, cached in memory and on disk
+under ``$WARPDLD_CACHE`` (default ``~/.cache/warpdld``): the builder's equilibrated fluid blocks, the
+relaxed cell shape, the developed flow-only states (``flows/``).
+
+An entry is one ``.npz`` named by the SHA-256 of its inputs (JSON) and written atomically (temporary
+file, then rename), so concurrent sweep workers never read half a file; an unreadable entry is
+computed again and replaced. Keys that depend on code name the source files whose change must
+invalidate them (``source_digest``).
+"""
+from __future__ import annotations
+
+import hashlib
+import importlib.util
+import json
+import os
+import zipfile
+from typing import Callable
+
+import numpy as np
+
+_MEMORY: dict[str, dict[str, np.ndarray]] = {}
+
+
+def cache_root() -> str:
+    return os.environ.get("WARPDLD_CACHE", os.path.join(os.path.expanduser("~"), ".cache", "warpdld"))
+
+
+def array_digest(*arrays: np.ndarray) -> str:
+    """SHA-256 of the arrays' dtypes, shapes and bytes."""
+    h = hashlib.sha256()
+    for a in arrays:
+        a = np.ascontiguousarray(a)
+        h.update(f"{a.dtype.str}{a.shape}".encode())
+        h.update(a.tobytes())
+    return h.hexdigest()
+
+
+def source_digest(*modules: str) -> str:
+    """SHA-256 of the source files of the named modules (``warpdld.membrane``, ...)."""
+    h = hashlib.sha256()
+    for name in modules:
+        with open(importlib.util.find_spec(name).origin, "rb") as f:
+            h.update(f.read())
+    return h.hexdigest()
+
+
+def cached_arrays(prefix: str, key_data: dict, compute: Callable[[], dict[str, np.ndarray]]) -> dict[str, np.ndarray]:
+    """``compute()`` (a dict of arrays), or the entry ``prefix_<key>.npz`` stored by an earlier call with
+    the same ``key_data``. The returned arrays are copies: callers may change them."""
+    key_json = json.dumps(key_data, sort_keys=True)
+    path = os.path.join(cache_root(), f"{prefix}_{hashlib.sha256(key_json.encode()).hexdigest()[:20]}.npz")
+    if path not in _MEMORY:
+        _MEMORY[path] = _load(path, key_json)
+        if _MEMORY[path] is None:
+            _MEMORY[path] = {name: np.asarray(a) for name, a in compute().items()}
+            _store(path, key_json, _MEMORY[path])
+    return {name: a.copy() for name, a in _MEMORY[path].items()}
+
+
+def _load(path: str, key_json: str) -> dict[str, np.ndarray] | None:
+    try:
+        with np.load(path) as data:
+            if str(data["key"]) != key_json:
+                return None
+            return {name: data[name] for name in data.files if name != "key"}
+    except (OSError, KeyError, ValueError, EOFError, zipfile.BadZipFile):
+        return None
+
+
+def _store(path: str, key_json: str, arrays: dict[str, np.ndarray]) -> None:
+    """Best effort: a cache that cannot be written (read-only home, full disk) only costs time."""
+    tmp = f"{path}.{os.getpid()}.tmp.npz"
+    try:
+        os.makedirs(os.path.dirname(path), exist_ok=True)
+        np.savez(tmp, key=key_json, **arrays)
+        os.replace(tmp, path)
+    except OSError:
+        if os.path.exists(tmp):
+            os.remove(tmp)
