@@ -1,12 +1,10 @@
 """One fresh result cache (``warpdld.disk_cache``: fluid blocks, relaxed cells, flow pre-runs) for the
-whole test session, shared by its subprocesses and by the pytest-xdist workers of one run (entries
-are written atomically): tests never read a cache left by other code."""
+whole test session, removed at its end: tests never read a cache left by other code. Made in the
+pytest process that starts the session; pytest-xdist workers and the tests' subprocesses inherit it
+(entries are written atomically, so workers share it safely)."""
 import os
 import tempfile
 
-_RUN = os.environ.get("PYTEST_XDIST_TESTRUNUID")
-if _RUN:  # one directory for all workers of this run, in the temporary folder the machine cleans
-    os.environ["WARPDLD_CACHE"] = os.path.join(tempfile.gettempdir(), f"warpdld-test-cache-{_RUN}")
-else:
+if "PYTEST_XDIST_WORKER" not in os.environ:
     _CACHE = tempfile.TemporaryDirectory(prefix="warpdld-test-cache-")
     os.environ["WARPDLD_CACHE"] = _CACHE.name
