@@ -5,6 +5,7 @@ import os
 import numpy as np
 
 from warpdld import disk_cache
+from warpdld.io.checkpoint import save_checkpoint
 
 
 def _fresh_process():
@@ -26,20 +27,20 @@ def test_entry_is_computed_once_and_read_back_equal(tmp_path, monkeypatch):
     assert len(calls) == 1
     assert np.array_equal(again["x"], compute()["x"]) and float(again["f"]) == 0.25
     disk_cache.cached_arrays("t", {"a": 2}, compute)  # another key, another entry
-    assert len(calls) == 3 and len(list(tmp_path.glob("t_*.npz"))) == 2
+    assert len(calls) == 3 and len(list(tmp_path.glob("t_*.ckpt"))) == 2
 
 
 def test_broken_or_foreign_entries_are_recomputed(tmp_path, monkeypatch):
     monkeypatch.setenv("WARPDLD_CACHE", str(tmp_path))
     disk_cache.cached_arrays("t", {"a": 1}, lambda: {"x": np.ones(3)})
-    (path,) = tmp_path.glob("t_*.npz")
+    (path,) = tmp_path.glob("t_*.ckpt")
     path.write_bytes(b"not a zip")  # a torn or damaged file
     _fresh_process()
     assert np.array_equal(disk_cache.cached_arrays("t", {"a": 1}, lambda: {"x": np.full(3, 2.0)})["x"], np.full(3, 2.0))
-    np.savez(path, key='{"a": 9}', x=np.zeros(3))  # a file whose key is not ours (a hash collision)
+    save_checkpoint(str(path), {"x": np.zeros(3)}, {"key": '{"a": 9}'})  # another key's file (a hash collision)
     _fresh_process()
     assert np.array_equal(disk_cache.cached_arrays("t", {"a": 1}, lambda: {"x": np.full(3, 4.0)})["x"], np.full(3, 4.0))
-    assert not list(tmp_path.glob("*.tmp.npz"))
+    assert not list(tmp_path.glob(".*.tmp"))  # no temporary file left
 
 
 def test_source_digest_changes_with_the_code():

@@ -2,9 +2,9 @@
 under ``$WARPDLD_CACHE`` (default ``~/.cache/warpdld``): the builder's equilibrated fluid blocks, the
 relaxed cell shape, the developed flow-only states (``flows/``).
 
-An entry is one ``.npz`` named by the SHA-256 of its inputs (JSON) and written atomically (temporary
-file, then rename), so concurrent sweep workers never read half a file; an unreadable entry is
-computed again and replaced. Keys that depend on code name the source files whose change must
+An entry is one checkpoint file (``warpdld.io.checkpoint``: atomic, checksummed), named by the SHA-256
+of its inputs (JSON, also stored in it), so concurrent sweep workers never read half a file; a
+missing, corrupt or foreign entry is computed again and replaced. Keys that depend on code name the source files whose change must
 invalidate them (``source_digest``).
 """
 from __future__ import annotations
@@ -13,10 +13,12 @@ import hashlib
 import importlib.util
 import json
 import os
-import zipfile
 from typing import Callable
 
 import numpy as np
+
+from .errors import InputError
+from .io.checkpoint import load_checkpoint, save_checkpoint
 
 _MEMORY: dict[str, dict[str, np.ndarray]] = {}
 
@@ -45,35 +47,32 @@ def source_digest(*modules: str) -> str:
 
 
 def cached_arrays(prefix: str, key_data: dict, compute: Callable[[], dict[str, np.ndarray]]) -> dict[str, np.ndarray]:
-    """``compute()`` (a dict of arrays), or the entry ``prefix_<key>.npz`` stored by an earlier call with
+    """``compute()`` (a dict of arrays), or the entry ``prefix_<key>.ckpt`` stored by an earlier call with
     the same ``key_data``. The returned arrays are copies: callers may change them."""
     key_json = json.dumps(key_data, sort_keys=True)
-    path = os.path.join(cache_root(), f"{prefix}_{hashlib.sha256(key_json.encode()).hexdigest()[:20]}.npz")
+    path = os.path.join(cache_root(), f"{prefix}_{hashlib.sha256(key_json.encode()).hexdigest()[:20]}.ckpt")
     if path not in _MEMORY:
-        _MEMORY[path] = _load(path, key_json)
-        if _MEMORY[path] is None:
-            _MEMORY[path] = {name: np.asarray(a) for name, a in compute().items()}
-            _store(path, key_json, _MEMORY[path])
+        arrays = _load(path, key_json)
+        if arrays is None:
+            arrays = {name: np.asarray(a) for name, a in compute().items()}
+            _store(path, key_json, arrays)
+        _MEMORY[path] = arrays
     return {name: a.copy() for name, a in _MEMORY[path].items()}
 
 
 def _load(path: str, key_json: str) -> dict[str, np.ndarray] | None:
+    """The entry's arrays, or None: missing, torn or corrupt (the checkpoint's checksum), or another key's."""
     try:
-        with np.load(path) as data:
-            if str(data["key"]) != key_json:
-                return None
-            return {name: data[name] for name in data.files if name != "key"}
-    except (OSError, KeyError, ValueError, EOFError, zipfile.BadZipFile):
+        arrays, meta = load_checkpoint(path)
+    except InputError:
         return None
+    return arrays if meta.get("key") == key_json else None
 
 
 def _store(path: str, key_json: str, arrays: dict[str, np.ndarray]) -> None:
     """Best effort: a cache that cannot be written (read-only home, full disk) only costs time."""
-    tmp = f"{path}.{os.getpid()}.tmp.npz"
     try:
         os.makedirs(os.path.dirname(path), exist_ok=True)
-        np.savez(tmp, key=key_json, **arrays)
-        os.replace(tmp, path)
+        save_checkpoint(path, arrays, {"key": key_json})
     except OSError:
-        if os.path.exists(tmp):
-            os.remove(tmp)
+        pass
