@@ -83,7 +83,13 @@ def main(argv=None) -> int:
 
     from warp._src.context import user_modules
 
-    modules = [(name, m) for name, m in sorted(user_modules.items()) if m.kernels]
+    # longest first (LPT), so the slowest NVRTC job does not start last: a module that inlines functions of
+    # other modules (membrane_forces: half of the total) compiles longest, then the ones with most source
+    def weight(module):
+        return len(module.references), sum(len(k.adj.source) for k in module.kernels.values())
+
+    modules = sorted(((name, m) for name, m in user_modules.items() if m.kernels), key=lambda nm: weight(nm[1]),
+                     reverse=True)
 
     def compile_one(item):
         name, module = item
@@ -97,6 +103,7 @@ def main(argv=None) -> int:
     t0 = time.perf_counter()
     with concurrent.futures.ThreadPoolExecutor(max_workers=os.cpu_count() or 1) as pool:
         results = list(pool.map(compile_one, modules))
+    results.sort()
     failed = [name for name, error in results if error is not None]
     for name, error in results:
         if error is not None:
