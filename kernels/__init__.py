@@ -2,5 +2,5 @@
 
 Every kernel runs on the CPU and on CUDA from the same source. Modules:
 
-- ``neighbours``: periodic / row-shifted boxes, hash-grid pair search, Verlet lists, brute force.
+- ``neighbours``: periodic / row-shifted boxes, counting-sort cell-list pair search, Verlet lists, brute force.
 """

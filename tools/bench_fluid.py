@@ -5,11 +5,11 @@ Usage:
     python3 tools/bench_fluid.py --device cpu --n 2e4 --steps 40 --modes list list+reorder
 
 Modes (the ablation of docs/benchmarks.md):
-    rebuild-every-step   Verlet list with skin 0, rebuilt every step: the cost of a hash-grid query
+    rebuild-every-step   Verlet list with skin 0, rebuilt every step: the cost of a grid query
                          every step (build + list + density + forces + integrate)
     list                 skin 0.2 µm, rebuilt on the skin/2 displacement criterion, arrays in
                          creation (lattice) order
-    list+reorder         as list, particle arrays permuted into hash-grid cell order at rebuilds
+    list+reorder         as list, particle arrays permuted into cell-list order at rebuilds
     list+reorder+graph   as list+reorder, blocks of 50 steps captured in one CUDA graph (rebuild by
                          wp.capture_if on the device flag, inside the graph); CUDA only
 ``--friction-scheme midpoint`` steps the friction by the split midpoint scheme (``fluid.FRICTION_SCHEMES``)

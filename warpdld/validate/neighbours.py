@@ -1,4 +1,4 @@
-"""Case ``neighbours``: the hash-grid Verlet list against a brute-force reference.
+"""Case ``neighbours``: the cell-list Verlet list against a brute-force reference.
 
 Configurations: random and lattice particles, clusters at every face, edge and corner of the box,
 periodic and bounded axes, row shift Δλ = 0 and Δλ ≠ 0, box sizes that do not tile the grid cells.
