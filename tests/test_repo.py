@@ -25,3 +25,11 @@ def test_readme_references_are_current():
     r = subprocess.run([sys.executable, os.path.join(ROOT, "tools", "scene_reference.py"), "--check"],
                        capture_output=True, text=True)
     assert r.returncode == 0, r.stdout + r.stderr
+
+
+def test_bad_inputs_table_is_current_and_every_case_keeps_the_contract():
+    """Each of docs/bad_inputs.md's cases runs through ``python -m warpdld`` (this checkout): exit 2, one
+    line on stderr, nothing on stdout, nothing left behind; and the table holds the lines printed now."""
+    r = subprocess.run([sys.executable, os.path.join(ROOT, "tools", "bad_inputs_table.py"), "--check"],
+                       capture_output=True, text=True, timeout=600)
+    assert r.returncode == 0, r.stdout[-3000:] + r.stderr[-3000:]

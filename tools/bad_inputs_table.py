@@ -69,8 +69,9 @@ def run_case(scene: str | None, args: list[str]) -> str:
             with open(os.path.join(tmp, "out.h5"), "w") as fh:
                 fh.write("an earlier run")
         before = sorted(os.listdir(tmp))
+        env = dict(os.environ, PYTHONPATH=os.pathsep.join([ROOT, os.environ.get("PYTHONPATH", "")]))  # this checkout
         r = subprocess.run([sys.executable, "-m", "warpdld", *args], cwd=tmp, capture_output=True, text=True,
-                           timeout=120)
+                           timeout=120, env=env)
         lines = r.stderr.splitlines()
         assert r.returncode == 2, (args, r.returncode, r.stderr)
         assert len(lines) == 1 and "Traceback" not in r.stderr and not r.stdout, (args, r.stderr)

@@ -406,13 +406,13 @@ def run_scene(scene, out_dir: str, device: str, resume: bool, *, flow_cache: str
     """Run ``scene`` on ``device`` into ``out_dir``; see the module docstring. ``flow_cache``: the
     directory of developed flow-only states (default ``warpdld.flow_prerun.default_cache_dir()``),
     shared by the runs of a sweep. Returns the exit code."""
-    print(f"warpdld {__version__} on {device}: {scene.source}", flush=True)
     if scene.output.usd and not {"cell", "particles"} & set(scene.output.fields):
         raise InputError("output.usd", True, "false, or output.fields with `cell` or `particles` (what the "
                          "USD trajectory is made of)")
     if scene.output.usd and "particles" not in scene.output.fields and not scene.cells.count:
         raise InputError("output.usd", True, "false, or output.fields with `particles` (a flow-only scene "
                          "has no cell to export)")
+    print(f"warpdld {__version__} on {device}: {scene.source}", flush=True)
     prepare_output_dir(scene, out_dir, resume)
     log = _json_log(out_dir)
     try:
