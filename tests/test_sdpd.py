@@ -268,6 +268,16 @@ def test_midpoint_friction_conserves_linear_and_angular_momentum():
     assert np.abs(l1 - l0).max() < 1e-6 * l_scale
 
 
+def test_the_step_refuses_a_friction_scheme_it_does_not_integrate():
+    """Simulation integrates DPD-VV alone: midpoint parameters must not run silently as DPD-VV."""
+    params, _, _ = choose_parameters(friction_scheme="midpoint")
+    model = make_model(np.zeros(2, np.int32), params.mass, params.inertia, (11.0,) * 3, (False,) * 3,
+                       device=DEVICE)
+    state = make_state(np.array([[5.0, 5.0, 5.0], [5.3, 5.2, 4.9]]), np.zeros((2, 3)), np.zeros((2, 3)), DEVICE)
+    with pytest.raises(ValueError, match="midpoint"):
+        Simulation(model, state, params, device=DEVICE)
+
+
 def test_pair_friction_of_field_is_pair_antisymmetric():
     """F_ij = −F_ji and N_ij = N_ji for the friction of a field (the Chebyshev steps) and for the friction
     part of the split force pass."""

@@ -8,7 +8,7 @@ present):
    ``cells.substeps`` inner steps under the membrane forces alone]
 2. [reflect fluid and membrane vertices at walls]; [bounce fluid off the moving membrane triangles]
 3. rebuild the Verlet list if some particle moved more than skin/2 since the last build
-   (reordering the fluid and wall particles into hash-grid cell order first)
+   (reordering the fluid and wall particles into the cell list's cell order first)
 4. density d_i and the EOS terms p_i/d_i², 1/d_i (fluid and walls)
 5. SDPD pair forces and torques (fluid–fluid and fluid–wall pairs) and the fluid–membrane coupling,
    one gather pass
@@ -76,9 +76,15 @@ class Simulation:
         pressure_terms: vec2 [particle_count], (p/d² [k_BT µm³], 1/d [µm³]) of the last step.
     """
 
+    #: the ``SDPDParams.friction_scheme`` values this step integrates (DPD-VV: friction in the force pass)
+    friction_schemes = ("vv",)
+
     def __init__(self, model: Model, state: State, params, device=None, seed: int = 0,
                  cell_reorder: bool = True, graph_steps: int | None = None, walls=None, cells=None, meta=None,
                  density_ref=None):
+        if params.friction_scheme not in self.friction_schemes:
+            raise ValueError(f"{type(self).__name__} integrates the friction schemes {self.friction_schemes}, not "
+                             f"{params.friction_scheme!r} (a fluid box: warpdld.validate.fluid.make_simulation)")
         self.model, self.state, self.params = model, state, params
         self.device = wp.get_device(device if device is not None else model.device)
         seeds = [int(v) for v in np.atleast_1d(np.asarray(seed, dtype=np.int64))]

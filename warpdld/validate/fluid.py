@@ -33,6 +33,8 @@ class SplitFrictionSimulation(Simulation):
     half kick (the order ``Simulation.step`` is to take: after all forces, before the second half kick).
     Not on the first force evaluation of the constructor (there is no step to integrate)."""
 
+    friction_schemes = ("midpoint",)
+
     def _compute_forces(self):
         m, s, p, nb = self.model, self.state, self.params, self.neighbours
         n = m.particle_count
