@@ -141,7 +141,7 @@ def test_unwritable_or_full_output_and_a_too_large_dt_are_input_errors(scene, tm
     blocker.write_text("")
     assert _run(scene, blocker / "out") == 2  # a directory below a file cannot be made
     err = capsys.readouterr().err.strip().splitlines()
-    assert len(err) == 1 and err[0].startswith("warpdld: --out:") and "can write to" in err[0]
+    assert len(err) == 1 and err[0].startswith("warpdld: --out:") and "a directory path" in err[0]
 
     class Full:
         free = 1024

@@ -19,6 +19,7 @@ import tomllib
 
 from . import __version__
 from .errors import InputError, RunError
+from .io.paths import check_output_path
 
 _DEVICE_HELP = "cpu, cuda or cuda:N (default: the first CUDA device, else cpu)"
 
@@ -188,7 +189,7 @@ def _run(args, extra) -> int:
         device = resolve_device(args.device)
     else:
         device = resolve_device(scene.run.device, "run.device")
-    out = args.out or os.path.join("runs", os.path.splitext(os.path.basename(args.scene))[0])
+    out = os.path.join("runs", os.path.splitext(os.path.basename(args.scene))[0]) if args.out is None else args.out
     existed = os.path.exists(out)
     if existed and not os.path.isdir(out):
         raise InputError("--out", out, "a directory")
@@ -196,6 +197,7 @@ def _run(args, extra) -> int:
         raise InputError("--out", out, "an existing output directory to --resume")
     if not args.resume and existed and os.listdir(out):
         raise InputError("--out", out, "a new or empty directory (or --resume to continue it)")
+    check_output_path("--out", out, "dir")
     wp = _init_warp()
     wp.config.log_level = wp.LOG_WARNING  # progress lines, not kernel-cache lines
     from . import driver
@@ -214,6 +216,9 @@ def _validate(args, extra) -> int:
     from . import validate
 
     if args.list:
+        if extra or args.case is not None:
+            raise _UsageError(f"warpdld validate --list: unrecognized arguments: "
+                              f"{' '.join(([args.case] if args.case is not None else []) + extra)}")
         for name in validate.case_names():
             print(validate.case_summary(name))
         return 0
@@ -242,6 +247,7 @@ def _validate(args, extra) -> int:
 def _case_options(case_name: str, extra: list[str]) -> dict:
     """``--row-shift 2.4 --flag`` → ``{"row_shift": 2.4, "flag": True}``, checked against the case's
     named keyword parameters (``validate.case_options``); values use TOML syntax, bare words are strings."""
+    from .scene import MAX_SEED
     from .validate import case_options
 
     named = case_options(case_name)
@@ -265,6 +271,8 @@ def _case_options(case_name: str, extra: list[str]) -> dict:
                 f"no option (case {case_name} takes none)")
             raise InputError(f"--{flag}", text, hint)
         options[name] = _option_value(f"--{flag}", text, named.get(name))
+        if name == "seed" and not 0 <= options[name] <= MAX_SEED:  # every case's seed, as run.seed
+            raise InputError(f"--{flag}", options[name], f"an integer in [0, {MAX_SEED}]")
     return options
 
 
@@ -320,10 +328,11 @@ def _info(args, extra) -> int:
 
 def _export_usd(args, extra) -> int:
     from .io.usd import export_usd
+    from .scene import MAX_STEPS
 
-    out = args.out or os.path.splitext(args.h5)[0] + ".usda"
-    if args.every < 0:
-        raise InputError("--every", args.every, "an integer >= 0")
+    out = os.path.splitext(args.h5)[0] + ".usda" if args.out is None else args.out
+    if not 0 <= args.every <= MAX_STEPS:  # a step number: larger ones overflow the int64 step arrays
+        raise InputError("--every", args.every, f"an integer in [0, {MAX_STEPS}]")
     n = export_usd(args.h5, out, what=args.what, every_steps=args.every)
     print(f"wrote {out} ({n} time samples)")
     return 0

@@ -15,23 +15,27 @@ matplotlib (the ``plot`` extra) is imported only inside :func:`plot_run`.
 """
 from __future__ import annotations
 
-import json
 import os
 
 import h5py
 import numpy as np
 
 from .errors import InputError
-from .io.h5 import check_output_file
+from .io.h5 import check_output_file, reading
+from .io.paths import check_output_path
 
 
 def plot_run(h5_path: str, out_dir: str | None = None) -> list[str]:
     """Draw the PNGs of ``h5_path`` into ``out_dir`` (default: its folder); returns their paths.
 
     Raises:
-        InputError: not a warpdld output file, nothing in it to plot, or matplotlib missing.
+        InputError: not a complete warpdld output file, nothing in it to plot, ``out_dir`` not
+            writable, or matplotlib missing.
     """
-    check_output_file(h5_path, "RUN.h5")
+    meta = check_output_file(h5_path, "RUN.h5")
+    if out_dir is None:  # an empty --out is refused, not taken for the default
+        out_dir = os.path.dirname(os.path.abspath(h5_path))
+    check_output_path("--out", out_dir, "dir")
     try:
         import matplotlib
 
@@ -39,10 +43,10 @@ def plot_run(h5_path: str, out_dir: str | None = None) -> list[str]:
         import matplotlib.pyplot as plt
     except ImportError:
         raise InputError("plot", "matplotlib", "matplotlib installed: python3 -m pip install '.[plot]'") from None
-    run = _read(h5_path)
+    with reading(h5_path, "RUN.h5"):
+        run = _read(h5_path, meta)
     if run["frames"] is None and run["flow"] is None:
         raise InputError("RUN.h5", h5_path, "a run with /fields/cell or /fields/flow_field to plot")
-    out_dir = out_dir or os.path.dirname(os.path.abspath(h5_path))
     os.makedirs(out_dir, exist_ok=True)
     paths = []
     if run["frames"] is not None:
@@ -52,9 +56,11 @@ def plot_run(h5_path: str, out_dir: str | None = None) -> list[str]:
     return paths
 
 
-def _read(h5_path: str) -> dict:
+def _read(h5_path: str, meta: dict) -> dict:
     with h5py.File(h5_path, "r") as f:
-        run = {"config": json.loads(f.attrs["config_json"]), "dt_s": json.loads(f.attrs["derived_json"])["dt_s"],
+        # the config entries the figures use are looked up here, where a missing one is the file's fault
+        run = {"lattice": _lattice(meta["config"]), "box_um": meta["config"]["geometry"]["box_um"],
+               "dt_s": meta["derived"]["dt_s"],
                "analysis": dict(f["analysis"].attrs) if "analysis" in f else {}, "frames": None, "flow": None}
         if "fields/cell" in f and "static/cell" in f:
             static, cell = f["static/cell"], f["fields/cell"]
@@ -85,7 +91,7 @@ def _cell_figures(plt, run, out_dir) -> list[str]:
     # a/a0 and W_eff = bc/(b0 c0) against the paper's rest semi-axes, as the run's summary
     dyn = cell_dynamics(run["frames"], run["triangles"], rest_semi_axes=PAPER_REST_SEMI_AXES_UM)
     t_ms = run["frame_steps"] * run["dt_s"] * 1e3
-    lattice = _lattice(run["config"])
+    lattice = run["lattice"]
     c = dyn.centroid
     analysis = run["analysis"]
 
@@ -148,7 +154,7 @@ def _flow_figure(plt, run, path) -> str:
     from matplotlib.patches import Circle
 
     u = run["flow"]  # [nx, ny, nz, 3], µm/s
-    lx, ly, _ = run["config"]["geometry"]["box_um"]
+    lx, ly, _ = run["box_um"]
     nz = u.shape[2]
     mid = u[:, :, (nz - 1) // 2:nz // 2 + 1].mean(axis=2)  # the bin layer(s) at mid-height
     speed = np.linalg.norm(mid, axis=-1)
@@ -159,7 +165,7 @@ def _flow_figure(plt, run, path) -> str:
     every = max(1, max(nx, ny) // 20)
     X, Y = np.meshgrid(xs[::every], ys[::every], indexing="ij")
     ax.quiver(X, Y, mid[::every, ::every, 0], mid[::every, ::every, 1], color="white", width=0.003)
-    lattice = _lattice(run["config"])
+    lattice = run["lattice"]
     if lattice is not None:
         ax.add_patch(Circle(lattice[3], lattice[2], fill=False, color="white", lw=1.0))
     fig.colorbar(im, ax=ax, label="|u| [µm/s]")

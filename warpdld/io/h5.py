@@ -38,6 +38,7 @@ checkpoint's step, so rows written after the last checkpoint are not duplicated.
 """
 from __future__ import annotations
 
+import contextlib
 import json
 import os
 
@@ -48,6 +49,7 @@ from .. import __version__
 from ..errors import InputError
 
 SCHEMA = "warpdld/1"
+_JSON_ATTRS = ("config_json", "units_json", "derived_json")  # set by H5Writer: a file without one is damaged
 _CHUNK_BYTES = 1 << 20  # ~1 MiB chunks: whole rows of large fields, many rows of scalars
 
 # name suffix → unit, longest suffix first (``mean_vx_um_s`` is a speed, not a time)
@@ -66,15 +68,45 @@ def unit_of(name: str) -> str:
     return "1"
 
 
-def check_output_file(path: str, key: str = "OUT.h5") -> None:
-    """Raise InputError unless ``path`` is an existing HDF5 file with this schema (one line, exit 2)."""
+def check_output_file(path: str, key: str = "OUT.h5") -> dict:
+    """Raise InputError unless ``path`` is an existing, readable HDF5 file with this schema and its
+    ``*_json`` attributes (one line, exit 2); returns them decoded: ``{"config": ..., "units": ...,
+    "derived": ...}``."""
     if not os.path.isfile(path):
         raise InputError(key, path, "an existing warpdld output file")
     if not h5py.is_hdf5(path):
         raise InputError(key, path, "a warpdld HDF5 output file (this file is not HDF5)")
-    with h5py.File(path, "r") as f:
+    with reading(path, key), h5py.File(path, "r") as f:
         if f.attrs.get("schema") != SCHEMA:
             raise InputError(key, path, f"an HDF5 file with schema {SCHEMA!r}")
+        meta = {}
+        for name in _JSON_ATTRS:
+            try:
+                value = json.loads(f.attrs[name]) if name in f.attrs else None
+            except (TypeError, ValueError):  # ValueError: a JSONDecodeError, or text that is not UTF-8
+                value = None
+            if not isinstance(value, dict):
+                raise InputError(key, path, f"a complete warpdld output file (its attribute {name} is "
+                                 f"{'not a JSON object' if name in f.attrs else 'missing'})")
+            meta[name[:-5]] = value
+    return meta
+
+
+@contextlib.contextmanager
+def reading(path: str, key: str = "OUT.h5"):
+    """Report what reading a damaged output file raises as one InputError line: OSError (truncated or
+    corrupt) and KeyError (a dataset, an attribute or a config entry missing). Wrap only the reading,
+    so that a bug elsewhere still shows as an internal error."""
+    try:
+        yield
+    except OSError as e:
+        raise InputError(key, path, f"a complete warpdld output file (it cannot be read: {_one_line(e)})") from None
+    except KeyError as e:
+        raise InputError(key, path, f"a complete warpdld output file (an entry is missing: {_one_line(e)})") from None
+
+
+def _one_line(e: Exception) -> str:
+    return " ".join(str(e.args[0] if len(e.args) == 1 else e).split())
 
 
 class H5Writer:

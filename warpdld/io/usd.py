@@ -19,15 +19,15 @@ time code, and the root layer's customLayerData the time step ``warpdld:dt_s`` a
 """
 from __future__ import annotations
 
-import json
-
 import h5py
 import numpy as np
 
-from ..errors import InputError
-from .h5 import check_output_file
+from ..errors import InputError, RunError
+from .h5 import check_output_file, reading
+from .paths import check_output_path
 
 WHAT = ("particles", "cell")
+SUFFIXES = (".usda", ".usd", ".usdc")  # what Sdf.Layer.Export infers a format from
 _PARTICLE_WIDTH_UM = 0.5  # drawn diameter, close to the fluid resolution ρ^(-1/3) = 0.48 µm
 
 
@@ -38,7 +38,7 @@ def default_what(h5_path: str) -> str:
         InputError: the file holds neither.
     """
     check_output_file(h5_path)
-    with h5py.File(h5_path, "r") as f:
+    with reading(h5_path), h5py.File(h5_path, "r") as f:
         for what in ("cell", "particles"):
             if f"fields/{what}" in f:
                 return what
@@ -59,17 +59,22 @@ def export_usd(h5_path: str, usd_path: str, what: str | None = None, every_steps
         The number of time samples written.
 
     Raises:
-        InputError: not a warpdld output file, ``what`` unknown or not in the file.
+        InputError: not a complete warpdld output file, ``what`` unknown or not in the file, or
+            ``usd_path`` without a USD suffix (:data:`SUFFIXES`) or not writable (checked first).
+        RunError: exit code 2, the stage could not be written.
     """
     if what is not None and what not in WHAT:
         raise InputError("what", what, "one of " + ", ".join(repr(w) for w in WHAT))
+    meta = check_output_file(h5_path)
+    if not usd_path.endswith(SUFFIXES):
+        raise InputError("--out", usd_path, "a USD file: " + ", ".join(SUFFIXES))
+    check_output_path("--out", usd_path)
     what = what or default_what(h5_path)
-    check_output_file(h5_path)
     try:
-        from pxr import Sdf, Usd, UsdGeom, Vt
+        from pxr import Sdf, Tf, Usd, UsdGeom, Vt
     except ImportError:
         raise InputError("usd", "usd-core", "the usd-core package installed (pip install usd-core)") from None
-    with h5py.File(h5_path, "r") as f:
+    with reading(h5_path), h5py.File(h5_path, "r") as f:
         if f"fields/{what}" not in f:
             raise InputError("what", what, f"a group the file holds (it has no /fields/{what})")
         rows = f[f"fields/{what}"]
@@ -82,8 +87,7 @@ def export_usd(h5_path: str, usd_path: str, what: str | None = None, every_steps
         if cell is not None and "initial_vertices_um" in cell:  # the step-0 frame
             points = np.concatenate([cell["initial_vertices_um"][()][None], points])
             steps = np.concatenate([[0], steps])
-        dt_s = json.loads(f.attrs["derived_json"])["dt_s"]
-        interval = json.loads(f.attrs["config_json"])["output"]["interval"]
+        dt_s, interval = meta["derived"]["dt_s"], meta["config"]["output"]["interval"]
     keep = np.flatnonzero(steps % every_steps == 0) if every_steps else np.arange(len(steps))
     frame_steps = every_steps or interval
     codes = steps[keep] / frame_steps
@@ -113,8 +117,11 @@ def export_usd(h5_path: str, usd_path: str, what: str | None = None, every_steps
     for code, k in zip(codes, keep):
         points_attr.Set(_vec3(points[k], Vt), float(code))
         step_attr.Set(int(steps[k]), float(code))
-    if not stage.GetRootLayer().Export(usd_path):
-        raise OSError(f"could not write {usd_path}")
+    try:
+        if not stage.GetRootLayer().Export(usd_path):
+            raise RunError(f"--out: could not write {usd_path}", exit_code=2)
+    except Tf.ErrorException as e:  # its text is several lines
+        raise RunError(f"--out: could not write {usd_path} ({' '.join(str(e).split())})", exit_code=2) from None
     return len(keep)
 
 

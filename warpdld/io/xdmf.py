@@ -21,6 +21,7 @@ and every grid refers to them.
 """
 from __future__ import annotations
 
+import contextlib
 import json
 import os
 from xml.sax.saxutils import quoteattr
@@ -28,7 +29,9 @@ from xml.sax.saxutils import quoteattr
 import h5py
 import numpy as np
 
-from .h5 import check_output_file
+from ..errors import RunError
+from .h5 import check_output_file, reading
+from .paths import check_output_path
 
 _FLOAT = 'NumberType="Float" Precision="4"'
 _INT = 'NumberType="Int" Precision="4"'
@@ -44,16 +47,24 @@ def write_xdmf(h5_path: str, xdmf_path: str | None = None) -> str:
     """Write the XDMF sidecar of ``h5_path`` (default :func:`default_xdmf_path`); returns its path.
 
     Raises:
-        InputError: ``h5_path`` is not a warpdld output file.
+        InputError: ``h5_path`` is not a complete warpdld output file, or ``xdmf_path`` cannot be written.
+        RunError: exit code 2, writing failed after the checks (nothing is left behind).
     """
     check_output_file(h5_path)
-    xdmf_path = xdmf_path or default_xdmf_path(h5_path)
-    with h5py.File(h5_path, "r") as f:
+    if xdmf_path is None:  # an empty --out is refused, not taken for the default
+        xdmf_path = default_xdmf_path(h5_path)
+    check_output_path("--out", xdmf_path)
+    with reading(h5_path), h5py.File(h5_path, "r") as f:
         text = xdmf_text(f, os.path.relpath(os.path.abspath(h5_path), os.path.dirname(os.path.abspath(xdmf_path))))
     tmp = xdmf_path + ".tmp"
-    with open(tmp, "w", encoding="utf-8") as fh:
-        fh.write(text)
-    os.replace(tmp, xdmf_path)  # a reader never sees half a file
+    try:
+        with open(tmp, "w", encoding="utf-8") as fh:
+            fh.write(text)
+        os.replace(tmp, xdmf_path)  # a reader never sees half a file
+    except OSError as e:  # disk full, say: no temporary file left behind
+        with contextlib.suppress(OSError):
+            os.remove(tmp)
+        raise RunError(f"--out: could not write {xdmf_path} ({e.strerror or e})", exit_code=2) from None
     return xdmf_path
 
 

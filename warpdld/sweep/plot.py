@@ -13,6 +13,7 @@ from __future__ import annotations
 import os
 
 from ..errors import InputError
+from ..io.paths import check_output_path
 from .results import critical_shifts, sweep_rows
 
 FIG2, FIG3 = "fig2_modes.png", "fig3_velocity.png"
@@ -51,8 +52,11 @@ def plot_modes(source: str, out: str | None = None) -> list[str]:
     workspace, or the CSV's directory); returns the two PNG paths.
 
     Raises:
-        InputError: no matplotlib, or no point with Ca and Δλ to draw.
+        InputError: ``out`` not writable, no matplotlib, or no point with Ca and Δλ to draw.
     """
+    if out is None:  # an empty --out is refused, not taken for the default
+        out = source if os.path.isdir(source) else os.path.dirname(os.path.abspath(source))
+    check_output_path("--out", out, "dir")
     try:
         import matplotlib
     except ImportError:
@@ -64,7 +68,6 @@ def plot_modes(source: str, out: str | None = None) -> list[str]:
     rows = [r for r in sweep_rows(source) if r["Ca"] and r["dlambda_um"] is not None]
     if not rows:
         raise InputError("DIR", source, "a sweep with points of Ca > 0 (flow.capillary_number or a run's Ca)")
-    out = out or (source if os.path.isdir(source) else os.path.dirname(os.path.abspath(source)))
     os.makedirs(out, exist_ok=True)
     contrasts = sorted({r["C"] for r in rows})
     paths = []

@@ -65,7 +65,6 @@ for ``tools/plot_shear.py``.
 from __future__ import annotations
 
 import math
-import os
 import time
 
 import numpy as np
@@ -73,6 +72,7 @@ import warp as wp
 
 from ..builder import build
 from ..errors import InputError
+from ..io.paths import check_output_path
 from ..scene import scene_from_dict
 from ..simulation import Simulation
 from . import Row, check, register
@@ -225,8 +225,8 @@ def reference_f_over_shear_rate(reference: str, shear_rate: float) -> float:
 
 def _check_new_file(key: str, path: str):
     """An output file the case writes at its end: new, in an existing directory (checked before any work)."""
-    if path and (os.path.exists(path) or not os.path.isdir(os.path.dirname(os.path.abspath(path)))):
-        raise InputError(key, path, "a new file in an existing directory")
+    if path:
+        check_output_path(key, path, new=True)
 
 
 def _reference(reference: str) -> dict:

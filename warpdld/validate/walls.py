@@ -32,7 +32,6 @@ from __future__ import annotations
 
 import dataclasses
 import math
-import os
 import time
 
 import numpy as np
@@ -40,6 +39,7 @@ import numpy as np
 from ..analysis.flow import GridField, first_stream_width, flow_summary, gap_profile, inglis_critical_diameter
 from ..builder import build
 from ..errors import InputError
+from ..io.paths import check_output_path
 from ..scene import scene_from_dict, scene_to_dict
 from ..walls import FlowSampler, WallSettings
 from . import Row, check, register
@@ -55,8 +55,8 @@ _BLOCKS = 4
 
 
 def _check_h5(path: str):
-    if path and os.path.exists(path):
-        raise InputError("--h5", path, "a file that does not exist yet")
+    if path:  # before the case runs, not when it writes at its end
+        check_output_path("--h5", path, new=True)
 
 
 def _scene(geometry: dict, fluid: dict, flow: dict, seed: int):
