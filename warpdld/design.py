@@ -41,21 +41,36 @@ def _bracket_at(brackets: list[CriticalShift], ca: float) -> dict:
     return {"lo": lerp(a.lo, b.lo), "hi": lerp(a.hi, b.hi), "basis": "interpolated", "grid_ca": [a.ca, b.ca]}
 
 
-def design_query(rows: list[dict], ca=None, shear_moduli_uN_m=None, contrast: float | None = None) -> dict:
+def _check_positive(key: str, values, what: str) -> None:
+    """Inputs > 0 and finite: Ca enters through its log, and an answer at Ca = inf or 0 is no answer."""
+    for v in values:
+        if not (math.isfinite(v) and v > 0):
+            raise InputError(key, v, what)
+
+
+def design_query(rows: list[dict], ca=None, shear_moduli_uN_m=None, contrast: float | None = None,
+                 source: str | None = None) -> dict:
     """The row-shift range that displaces one cell and zig-zags the other (see the module docstring).
 
     Args:
         rows: a collected sweep (``warpdld.sweep.read_collected``).
         ca: (Ca_A, Ca_B), or None with ``shear_moduli_uN_m`` = (µ_A, µ_B) [µN/m].
         contrast: the viscosity ratio C to use, needed when the sweep has several.
+        source: the workspace or CSV the rows are from (named in errors).
 
     Raises:
-        InputError: no point with a mode, several C without ``contrast``, or moduli on a sweep whose
-            points do not share one flow rate.
+        InputError: a Ca or modulus not finite and > 0 (or a modulus whose Ca is not), no point with a
+            mode, a point with Ca <= 0, several C without ``contrast``, or moduli on a sweep whose points
+            do not share one flow rate.
     """
+    _check_positive("--ca", ca or (), "a finite capillary number > 0")
+    _check_positive("--shear-modulus", shear_moduli_uN_m or (), "a finite shear modulus > 0 [µN/m]")
     contrasts = sorted({r["C"] for r in rows if r.get("mode") in ("DP", "IM", "ZZ")})
     if not contrasts:
-        raise InputError("DIR", "sweep", "a collected sweep with at least one point with a mode (DP, IM, ZZ)")
+        raise InputError("DIR", source, "a collected sweep with at least one point with a mode (DP, IM, ZZ)")
+    for r in rows:
+        if r.get("mode") in ("DP", "IM", "ZZ") and r["Ca"] is not None and not r["Ca"] > 0:
+            raise InputError("DIR", source, f"a sweep whose points have Ca > 0 (point {r.get('point')} has {r['Ca']})")
     if contrast is None and len(contrasts) > 1:
         raise InputError("--viscosity-ratio", None, "one of " + ", ".join(f"{c:g}" for c in contrasts))
     c = contrasts[0] if contrast is None else contrast
@@ -74,6 +89,10 @@ def design_query(rows: list[dict], ca=None, shear_moduli_uN_m=None, contrast: fl
                              f"γ̇ηD_r = Ca·µ by {100 * spread:.0f} % (not one flow rate)")
         k_mean = sum(k) / len(k)
         ca = [k_mean / mu for mu in shear_moduli_uN_m]
+        for mu, value in zip(shear_moduli_uN_m, ca):  # a modulus near 0 or huge overflows or underflows Ca
+            if not (math.isfinite(value) and value > 0):
+                raise InputError("--shear-modulus", mu, f"a modulus that gives a finite Ca > 0 (Ca·µ = "
+                                 f"{k_mean:.4g} µN/m gives Ca = {value:g})")
     brackets = critical_shifts(rows)
     cells = []
     for label, value, mu in zip("AB", ca, shear_moduli_uN_m or (None, None)):

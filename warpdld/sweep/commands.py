@@ -5,8 +5,6 @@ from __future__ import annotations
 import json
 import os
 
-from ..errors import InputError
-
 #: ``warpdld sweep ACTION``; ``warpdld sweep SWEEP.toml`` means ``warpdld sweep run SWEEP.toml``.
 ACTIONS = ("run", "status", "collect", "plot")
 
@@ -66,11 +64,12 @@ def with_default_action(argv: list[str]) -> list[str]:
 
 
 def sweep_command(args, extra) -> int:
+    from ..io.paths import check_output_path
     from . import collect, load_sweep, plot_modes, run_sweep, status_table
 
     if args.sweep_action == "run":
         sweep = load_sweep(args.sweep)
-        workspace = args.workspace or os.path.join("sweeps", sweep.name)
+        workspace = os.path.join("sweeps", sweep.name) if args.workspace is None else args.workspace
         return run_sweep(sweep, workspace, executor=args.executor, device=args.device, workers=args.workers,
                          workers_per_gpu=args.workers_per_gpu, scheduler=args.scheduler,
                          retry_failed=args.retry_failed, batch=args.batch,
@@ -78,6 +77,8 @@ def sweep_command(args, extra) -> int:
     if args.sweep_action == "status":
         print(status_table(args.dir))
     elif args.sweep_action == "collect":
+        if args.out is not None:  # before collect writes its temporary file beside it
+            check_output_path("--out", args.out)
         print(f"wrote {collect(args.dir, args.out)}")
     else:
         for path in plot_modes(args.dir, args.out):
@@ -89,15 +90,8 @@ def design_command(args, extra) -> int:
     from ..design import design_query, format_answer
     from .results import sweep_rows
 
-    rows = sweep_rows(args.dir)
-    if args.ca:
-        for ca in args.ca:
-            if not ca > 0:
-                raise InputError("--ca", ca, "capillary numbers > 0")
-    if args.shear_modulus:
-        for mu in args.shear_modulus:
-            if not mu > 0:
-                raise InputError("--shear-modulus", mu, "shear moduli > 0 [µN/m]")
-    answer = design_query(rows, ca=args.ca, shear_moduli_uN_m=args.shear_modulus, contrast=args.viscosity_ratio)
-    print(json.dumps(answer, indent=1) if args.json else format_answer(answer))
+    answer = design_query(sweep_rows(args.dir), ca=args.ca, shear_moduli_uN_m=args.shear_modulus,
+                          contrast=args.viscosity_ratio, source=args.dir)
+    # allow_nan=False: a non-finite number would print as Infinity or NaN, which is not JSON
+    print(json.dumps(answer, indent=1, allow_nan=False) if args.json else format_answer(answer))
     return 0

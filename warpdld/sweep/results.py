@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import csv
 import dataclasses
+import math
 import os
 import re
 import tomllib
@@ -26,6 +27,7 @@ from ..errors import InputError
 COLUMNS = ("point", "state", "Ca", "dlambda_um", "C", "seed", "I_d", "mode", "u_rbc_over_u_ave", "rows",
            "d_far_um", "d_close_um", "wall_s", "Ca_run", "shear_rate_per_s", "shear_modulus_uN_m")
 COLLECTED_CSV = "sweep.csv"
+_NUMBER_COLUMNS = set(COLUMNS) - {"point", "state", "mode"}
 
 
 def _pick(d: dict, *names):
@@ -43,26 +45,65 @@ def _u_ratio(analysis: dict):
     return None
 
 
+#: COLUMNS read from the point's resolved scene.toml, and where in it.
+_SCENE_COLUMNS = {"Ca": ("flow", "capillary_number"), "dlambda_um": ("geometry", "row_shift_um"),
+                  "C": ("cells", "viscosity_ratio"), "seed": ("run", "seed")}
+#: COLUMNS read from the done marker that are numbers.
+_DONE_NUMBERS = ("I_d", "u_rbc_over_u_ave", "rows", "d_far_um", "d_close_um", "wall_s", "Ca_run",
+                 "shear_rate_per_s", "shear_modulus_uN_m")
+#: The state of a point in the status table whose files cannot be read (``point_row`` raised).
+CORRUPT = "corrupt"
+
+
+def _is_number(x) -> bool:
+    return isinstance(x, (int, float)) and not isinstance(x, bool) and math.isfinite(x)
+
+
+def _scene_values(point_dir: str) -> dict:
+    """The _SCENE_COLUMNS of the point's resolved scene (InputError naming the file if it is damaged)."""
+    path = os.path.join(point_dir, ws.SCENE_FILE)
+    try:
+        with open(path, "rb") as fh:
+            scene = tomllib.load(fh)
+    except OSError as e:
+        raise InputError("DIR", path, f"a readable resolved scene ({e.strerror})") from None
+    except (UnicodeDecodeError, tomllib.TOMLDecodeError) as e:
+        raise InputError("DIR", path, f"a resolved scene as `warpdld sweep run` writes it (UTF-8 TOML: {e})"
+                         ) from None
+    values = {}
+    for column, (section, key) in _SCENE_COLUMNS.items():
+        table = scene.get(section)
+        values[column] = table.get(key) if isinstance(table, dict) else None
+        if not _is_number(values[column]):
+            raise InputError("DIR", path, f"a resolved scene with a number [{section}] {key} (it has "
+                             f"{'none' if values[column] is None else repr(values[column])})")
+    return values
+
+
 def point_row(point_dir: str) -> dict:
     """The point's row: COLUMNS plus ``progress`` (last reported step), ``error`` (failed points) and
-    ``so_far`` (a point not done: its last report, ``workspace.last_report``)."""
-    with open(os.path.join(point_dir, ws.SCENE_FILE), "rb") as fh:
-        scene = tomllib.load(fh)
+    ``so_far`` (a point not done: its last report, ``workspace.last_report``).
+
+    Raises:
+        InputError: the point's scene.toml or a marker is damaged (the error names the file).
+    """
+    scene = _scene_values(point_dir)
     state = ws.point_state(point_dir)
-    done = ws.read_json(os.path.join(point_dir, ws.DONE_FILE)) if state == "done" else None
+    done_path = os.path.join(point_dir, ws.DONE_FILE)
+    done = ws.read_json(done_path) if state == "done" else None
     summary = (done or {}).get("summary", {})
-    a, derived = summary.get("analysis", {}), summary.get("derived", {})
-    requested = scene["flow"]["capillary_number"]
+    a = summary.get("analysis", {}) if isinstance(summary, dict) else None
+    derived = summary.get("derived", {}) if isinstance(summary, dict) else None
+    if not isinstance(a, dict) or not isinstance(derived, dict):
+        raise InputError("DIR", done_path, 'a done marker with "summary": {"analysis": {...}, "derived": {...}}')
     ca_run = _pick(derived, "Ca_realised", "Ca_realized", "Ca")
     failed = ws.read_json(os.path.join(point_dir, ws.FAILED_FILE)) if state == "failed" else None
     # running or interrupted: the last report's rows, I_d and mode so far (the status table's; not
     # results, so not in COLUMNS, the CSV, Fig. 2 or the design query)
     so_far = ws.last_report(point_dir) if done is None else {}
-    return {
-        "point": os.path.basename(point_dir), "state": state, "so_far": so_far,
-        "Ca": requested if requested > 0 else ca_run,
-        "dlambda_um": scene["geometry"]["row_shift_um"], "C": scene["cells"]["viscosity_ratio"],
-        "seed": scene["run"]["seed"],
+    row = {
+        "point": os.path.basename(point_dir), "state": state, "so_far": so_far, **scene,
+        "Ca": scene["Ca"] if scene["Ca"] > 0 else ca_run,
         "I_d": _pick(a, "I_d", "cell_I_d"), "mode": _pick(a, "mode", "cell_mode"),
         "u_rbc_over_u_ave": _u_ratio(a), "rows": _pick(a, "rows", "cell_rows"),
         "d_far_um": _pick(a, "d_far_um", "cell_d_far_mean_um"),
@@ -72,24 +113,37 @@ def point_row(point_dir: str) -> dict:
         "shear_modulus_uN_m": derived.get("shear_modulus_uN_m"),
         "progress": ws.last_step(point_dir), "error": (failed or {}).get("error"),
     }
+    # the results must be numbers (a mode a string): the CSV, the design query and the figures compute with them
+    for c in ("mode", *_DONE_NUMBERS):
+        if row[c] is not None and not (isinstance(row[c], str) if c == "mode" else _is_number(row[c])):
+            raise InputError("DIR", done_path, f"a done marker whose {c} is "
+                             f"{'a string' if c == 'mode' else 'a finite number'} (it is {row[c]!r})")
+    return row
 
 
 def status_table(workspace: str) -> str:
     """``warpdld sweep status``: one line per point and a count per state; a point not done shows
-    its rows, I_d and mode so far, marked ``~``."""
-    rows = [point_row(d) for d in ws.point_dirs(workspace)]
+    its rows, I_d and mode so far, marked ``~``; a point whose files are damaged is CORRUPT, with why."""
+    rows = []
+    for d in ws.point_dirs(workspace):
+        try:
+            rows.append(point_row(d))
+        except InputError as e:  # one damaged point must not hide the state of the others
+            rows.append({**dict.fromkeys(COLUMNS), "point": os.path.basename(d), "state": CORRUPT,
+                         "so_far": {}, "progress": "", "error": str(e)})
     head = ("point", "state", "step", "rows", "I_d", "mode", "u/U", "wall_s", "error")
     table = [head]
     for r in rows:
         s = r["so_far"]
         rows_, i_d, mode = (r["rows"], r["I_d"], r["mode"]) if not s else (s.get("rows"), s.get("I_d"), s.get("mode"))
         mark = "~" if s else ""
+        error = str(r["error"] or "")
         table.append((r["point"], r["state"], r["progress"] or "-", mark + _fmt(rows_, ".2f"),
                       mark + _fmt(i_d, ".3f"), mark + (mode or "-"), _fmt(r["u_rbc_over_u_ave"], ".3f"),
-                      _fmt(r["wall_s"], ".0f"), (r["error"] or "")[:80]))
+                      _fmt(r["wall_s"], ".0f"), error if r["state"] == CORRUPT else error[:80]))
     widths = [max(len(str(row[k])) for row in table) for k in range(len(head))]
     lines = ["  ".join(str(c).ljust(w) for c, w in zip(row, widths)).rstrip() for row in table]
-    counts = {s: sum(r["state"] == s for r in rows) for s in ws.STATES}
+    counts = {s: sum(r["state"] == s for r in rows) for s in (*ws.STATES, CORRUPT)}
     lines.append(", ".join(f"{n} {s}" for s, n in counts.items() if n) + f" of {len(rows)} points")
     return "\n".join(lines)
 
@@ -113,10 +167,10 @@ def collect(workspace: str, out: str | None = None) -> str:
 
 
 def read_collected(path: str) -> list[dict]:
-    """Rows of a collected CSV with numbers parsed (empty cells None); a workspace means its sweep.csv.
+    """Rows of a collected CSV with its numbers parsed (empty cells None); a workspace means its sweep.csv.
 
     Raises:
-        InputError: not a collected sweep CSV.
+        InputError: not a collected sweep CSV (the error names the line and column of a bad cell).
     """
     if os.path.isdir(path):
         path = os.path.join(path, COLLECTED_CSV)
@@ -125,11 +179,38 @@ def read_collected(path: str) -> list[dict]:
             reader = csv.DictReader(fh)
             if reader.fieldnames is None or not {"Ca", "dlambda_um", "mode"} <= set(reader.fieldnames):
                 raise InputError("DIR", path, "a CSV written by `warpdld sweep collect`")
-            raw = list(reader)
+            return [_collected_row(path, reader.line_num, r) for r in reader]
     except OSError:
         raise InputError("DIR", path, "a sweep workspace after `warpdld sweep collect`, or its CSV") from None
-    text = ("point", "state", "mode")
-    return [{k: None if v == "" else v if k in text else float(v) for k, v in r.items()} for r in raw]
+    except (UnicodeDecodeError, csv.Error) as e:
+        raise InputError("DIR", path, f"a UTF-8 CSV written by `warpdld sweep collect` ({e})") from None
+
+
+def _collected_row(path: str, line: int, raw: dict) -> dict:
+    def bad(why):
+        return InputError("DIR", path, f"a CSV written by `warpdld sweep collect` (line {line}: {why})")
+
+    if None in raw or None in raw.values():  # csv.DictReader's marks of more or fewer cells than the header
+        raise bad("not as many cells as the header has columns")
+    row = {}
+    for k, v in raw.items():
+        if v == "" or k not in _NUMBER_COLUMNS:
+            row[k] = v or None
+        else:
+            row[k] = _finite(v)
+            if row[k] is None:
+                raise bad(f"column {k} is {v!r}, not a finite number")
+    if row.get("mode") is not None and (row.get("dlambda_um") is None or row.get("C") is None):
+        raise bad("a point with a mode needs its dlambda_um and C")
+    return row
+
+
+def _finite(text: str) -> float | None:
+    try:
+        x = float(text)
+    except ValueError:
+        return None
+    return x if math.isfinite(x) else None
 
 
 def sweep_rows(source: str) -> list[dict]:

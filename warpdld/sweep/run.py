@@ -26,12 +26,16 @@ import threading
 
 from . import workspace as ws
 from ..errors import InputError
+from ..io.paths import check_output_path
 from .results import point_row
 
 #: Exit status of ``warpdld sweep`` when it ran every point it could but some failed.
 EXIT_FAILED_POINTS = 4
 #: Directory of a workspace holding one directory per batch (``--batch``): checkpoint and log.
 BATCHES_DIR = "batches"
+#: Most points at once (--workers, --workers-per-gpu): a thread and a process each, so a typo like
+#: 1000000000 is refused rather than exhausting memory.
+MAX_WORKERS = 1024
 
 _children: set[subprocess.Popen] = set()
 _children_lock = threading.Lock()
@@ -135,10 +139,10 @@ def device_slots(device: str | None, workers: int | None, workers_per_gpu: int) 
     else ``workers`` (default: the core count) CPU slots."""
     from ..cli import _init_warp, resolve_device
 
-    if workers_per_gpu < 1:
-        raise InputError("--workers-per-gpu", workers_per_gpu, "an integer >= 1")
-    if workers is not None and workers < 1:
-        raise InputError("--workers", workers, "an integer >= 1")
+    if not 1 <= workers_per_gpu <= MAX_WORKERS:
+        raise InputError("--workers-per-gpu", workers_per_gpu, f"an integer in [1, {MAX_WORKERS}]")
+    if workers is not None and not 1 <= workers <= MAX_WORKERS:
+        raise InputError("--workers", workers, f"an integer in [1, {MAX_WORKERS}]")
     if device not in (None, "auto", "cpu", "cuda"):
         return [resolve_device(device)] * workers_per_gpu
     gpus = 0 if device == "cpu" else _init_warp().get_cuda_device_count()
@@ -215,6 +219,7 @@ def run_sweep(sweep, workspace: str, *, executor: str = "local", device: str | N
     if executor == "local" and scheduler:
         raise InputError("--scheduler", scheduler, "no --scheduler with --executor local")
     slots = device_slots(device, workers, workers_per_gpu) if executor == "local" else None
+    check_output_path("--workspace", workspace, "dir")
     dirs = ws.prepare(sweep, workspace)
     cache = os.path.abspath(os.path.join(workspace, ws.FLOW_CACHE_DIR))
     states = {d: ws.point_state(d) for d in dirs}

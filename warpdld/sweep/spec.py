@@ -22,6 +22,7 @@ from __future__ import annotations
 import dataclasses
 import difflib
 import itertools
+import json
 import math
 import os
 import re
@@ -97,9 +98,13 @@ def load_sweep(path: str) -> Sweep:
     grid = _scene_keys("grid", raw.get("grid", {}))
     if not grid:
         raise InputError("grid", {}, "at least one scene key with a list of values")
+    for key, value in fixed.items():
+        _check_value(f"set.{key}", value)
     for key, values in grid.items():
         if not isinstance(values, list) or not values:
             raise InputError(f"grid.{key}", values, "a non-empty list of values")
+        for value in values:
+            _check_value(f"grid.{key}", value)
         texts = [format_value(v) for v in values]
         if len(set(texts)) != len(texts):
             raise InputError(f"grid.{key}", values, "a list without repeated values")
@@ -123,10 +128,13 @@ def _scene_keys(table: str, values: dict) -> dict:
     each key against the scene schema."""
     flat = {}
     for key, value in values.items():
-        if isinstance(value, dict) and "." not in key:
-            flat.update({f"{key}.{k}": v for k, v in value.items()})
-        else:
-            flat[key] = value
+        items = value.items() if isinstance(value, dict) and "." not in key else [(None, value)]
+        for k, v in items:
+            name = key if k is None else f"{key}.{k}"
+            if name in flat:  # `run.seed` and `"run.seed"` are one key to the scene: one list would be dropped
+                raise InputError(f"{table}.{name}", v, f"{name} given once in [{table}] (dotted, quoted and "
+                                 f"[{table}.section] keys name the same scene key)")
+            flat[name] = v
     known = {f"{section}.{row['name']}" for section, rows in field_docs().items() for row in rows}
     for key, value in flat.items():
         if key not in known:
@@ -135,6 +143,18 @@ def _scene_keys(table: str, values: dict) -> dict:
             raise InputError(f"{table}.{key}", value, "no run.device (the executor gives each point its "
                              "device: --device, --executor)")
     return flat
+
+
+def _check_value(key: str, value) -> None:
+    """A value the workspace can store: TOML scalars and lists, numbers finite (the resolved scene.toml is
+    written with ``toml_value`` and point.json is JSON: neither holds nan or inf, a table or a date)."""
+    if isinstance(value, list):
+        for v in value:
+            _check_value(key, v)
+    elif isinstance(value, float) and not math.isfinite(value):
+        raise InputError(key, value, "a finite number")
+    elif not isinstance(value, (bool, int, float, str)):
+        raise InputError(key, value, "a number, a string, true/false or a list of them")
 
 
 def _unknown(name: str, known, what: str) -> str:
@@ -168,7 +188,8 @@ def toml_value(value) -> str:
             raise ValueError(f"not a TOML number: {value}")
         return repr(value)
     if isinstance(value, str):
-        return '"' + value.replace("\\", "\\\\").replace('"', '\\"') + '"'
+        # JSON's escapes are TOML's; TOML also wants DEL escaped
+        return json.dumps(value, ensure_ascii=False).replace("\x7f", "\\u007f")
     if isinstance(value, (list, tuple)):
         return "[" + ", ".join(toml_value(v) for v in value) + "]"
     raise ValueError(f"not a TOML value: {value!r}")

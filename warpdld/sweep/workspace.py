@@ -43,11 +43,23 @@ def write_json(path: str, data: dict) -> None:
 
 
 def read_json(path: str) -> dict | None:
+    """A JSON object of the workspace (a marker, point.json, batch.json); None where the file is absent.
+
+    Raises:
+        InputError: the file is not a JSON object (damaged, or edited by hand).
+    """
     try:
         with open(path, encoding="utf-8") as fh:
-            return json.load(fh)
+            data = json.load(fh)
     except FileNotFoundError:
         return None
+    except OSError as e:
+        raise InputError("DIR", path, f"a readable file ({e.strerror})") from None
+    except ValueError as e:  # not UTF-8, not JSON
+        raise InputError("DIR", path, f"a JSON file as `warpdld sweep run` writes it ({e})") from None
+    if not isinstance(data, dict):
+        raise InputError("DIR", path, "a JSON object as `warpdld sweep run` writes it")
+    return data
 
 
 def write_failed(point_dir: str, error: str, kind: str) -> None:
@@ -59,17 +71,28 @@ def append_attempt(point_dir: str, start: float, end: float, rc: int, resumed: b
         fh.write(json.dumps({"start": start, "end": end, "rc": rc, "resumed": resumed}) + "\n")
 
 
-def _attempts(point_dir: str) -> list[dict]:
+def _attempts(point_dir: str) -> list[float]:
+    """Wall time of each ended attempt [s]. A line that is not a whole record (cut by a kill mid-write, or
+    damaged) is skipped: the file is bookkeeping, and a status or a resume must not fail on it."""
+    walls = []
     try:
-        with open(os.path.join(point_dir, ATTEMPTS_FILE), encoding="utf-8") as fh:
-            return [json.loads(line) for line in fh if line.strip()]
+        with open(os.path.join(point_dir, ATTEMPTS_FILE), encoding="utf-8", errors="replace") as fh:
+            for line in fh:
+                try:
+                    a = json.loads(line)
+                    wall = float(a["end"]) - float(a["start"])
+                except (ValueError, KeyError, TypeError):
+                    continue
+                if math.isfinite(wall):
+                    walls.append(wall)
     except FileNotFoundError:
-        return []
+        pass
+    return walls
 
 
 def attempts_wall_s(point_dir: str) -> float:
     """Wall time of the attempts that ended (an attempt killed by SIGKILL is not counted) [s]."""
-    return sum(a["end"] - a["start"] for a in _attempts(point_dir))
+    return sum(_attempts(point_dir))
 
 
 def attempts_count(point_dir: str) -> int:
@@ -149,7 +172,7 @@ def prepare(sweep, workspace: str) -> list[str]:
     texts = {p.name: scene_toml(p.scene) for p in sweep.points}
     for p in sweep.points:  # check all before writing any
         old = os.path.join(workspace, POINTS_DIR, p.name, SCENE_FILE)
-        if os.path.exists(old) and _scene_body(open(old, encoding="utf-8").read()) != _scene_body(texts[p.name]):
+        if os.path.exists(old) and _scene_body(_read_text(old)) != _scene_body(texts[p.name]):
             raise InputError("--workspace", workspace, f"a workspace whose point {p.name} has this sweep's "
                              f"resolved scene (it differs: the base scene or [set] changed; use a new workspace)")
     os.makedirs(os.path.join(workspace, FLOW_CACHE_DIR), exist_ok=True)
@@ -170,6 +193,16 @@ def prepare(sweep, workspace: str) -> list[str]:
 def _scene_body(text: str) -> str:
     """The scene without its comment line (which names the sweep file's path)."""
     return "\n".join(line for line in text.splitlines() if not line.startswith("#"))
+
+
+def _read_text(path: str) -> str:
+    try:
+        with open(path, encoding="utf-8") as fh:
+            return fh.read()
+    except OSError as e:
+        raise InputError("--workspace", path, f"a readable resolved scene ({e.strerror})") from None
+    except UnicodeDecodeError as e:
+        raise InputError("--workspace", path, f"a UTF-8 resolved scene ({e})") from None
 
 
 def _write_text(path: str, text: str) -> None:
@@ -207,7 +240,7 @@ def last_report(point_dir: str) -> dict:
             record = json.loads(line)
         except ValueError:  # a line cut by the seek, or being written
             continue
-        if record.get("event") == "report":
+        if isinstance(record, dict) and record.get("event") == "report":
             return record
     return {}
 
