@@ -24,8 +24,11 @@ from .fluid import choose_parameters
 from .geometry import SolidGeometry
 from .kernels.particle_types import FLUID_OUTER, WALL
 from .model import make_model, make_state
+from .scene import MAX_STEPS
 from .walls import Walls, WallSettings
 
+#: Re and Ma a run starts below unless run.force (the paper: "Re < 0.3", "Ma < 0.01").
+RE_LIMIT, MA_LIMIT = 0.3, 0.01
 _BLOCK_TARGET_UM = 5.0  # block edge aimed at: > 2 (cutoff + skin), small enough to equilibrate fast
 _BLOCK_STEPS = 1000  # steps of equilibration of a block: ~20 velocity relaxation times
 
@@ -74,6 +77,10 @@ def step_parameters(scene, params, units, report):
             raise InputError("run.dt_s", scene.run.dt_s, f"0 (auto) or <= {limit_s:.4g} s, this scene's "
                              "stability limit (pair-friction and sound Courant numbers)")
         params = dataclasses.replace(params, dt=scene.run.dt_s / units.time_s)
+    dt_s = params.dt * units.time_s
+    if scene.run.time_s > MAX_STEPS * dt_s:
+        raise InputError("run.time_s", scene.run.time_s, f"<= {MAX_STEPS * dt_s:.4g} s, {MAX_STEPS} steps of "
+                         f"dt = {dt_s:.4g} s (the device's int32 step counter)")
     ratio = report["dt_s"] / (params.dt * units.time_s)  # 1 when dt is the chooser's
     report.update(dt_s=params.dt * units.time_s,
                   steps_per_viscous_time_G2_over_nu=report["steps_per_viscous_time_G2_over_nu"] * ratio,
@@ -103,6 +110,43 @@ def estimate_body_force(geometry: SolidGeometry, params, u_max: float) -> tuple[
     gap_peak = 1.25 * 1.5 * (ly / (y_next - y_post)) * conduct * (2.0 / 3.0)
     f = u_max / (per_force * gap_peak)
     return f, conduct * (2.0 / 3.0) * f * per_force * (lx * ly * h) / geometry.fluid_volume_um3()
+
+
+def drive_force(scene, geometry: SolidGeometry, params, units, report) -> tuple[float, float]:
+    """(F_x [k_BT/µm per particle], expected mean u_x [µm/τ]) of the scene's drive: the estimate for
+    flow.target_umax_um_s, or that scaled to an explicit flow.body_force_pN (0 for the shear drive).
+
+    Raises:
+        InputError: flow.body_force_pN whose flow (Stokes: u ∝ F) leaves Re < RE_LIMIT, Ma < MA_LIMIT of
+            the design, or with run.force Ma < 1 (no weakly compressible fluid carries a supersonic
+            flow; this also keeps the force finite in float32).
+    """
+    if scene.flow.drive == "shear":
+        return 0.0, 0.0
+    force, u_mean = estimate_body_force(geometry, params, scene.flow_speed_um_s * 1e-6 / units.velocity_m_s)
+    requested = scene.flow.body_force_pN
+    if requested > 0.0:
+        design_pN = force * units.force_N * 1e12
+        scale = requested / design_pN if force else 0.0
+        force, u_mean = force * scale, u_mean * scale
+        re, ma = report["reynolds"] * scale, report["mach"] * scale
+        limit = 1.0 / report["mach"] if scene.run.force else min(RE_LIMIT / report["reynolds"],
+                                                                     MA_LIMIT / report["mach"])
+        if scale >= limit:
+            rule = ("Ma < 1, a subsonic flow, even with run.force" if scene.run.force else
+                    f"Re < {RE_LIMIT:g} and Ma < {MA_LIMIT:g}, or run.force = true")
+            raise InputError("flow.body_force_pN", requested, f"< {limit * design_pN:.4g} pN ({rule}): it drives "
+                             f"Re = {re:.3g}, Ma = {ma:.3g}")
+    return force, u_mean
+
+
+def check_scene(scene) -> None:
+    """The build's checks that need the fluid chooser but no particles (the fluid parameters,
+    run.dt_s, flow.body_force_pN): quick, so a run makes them before it writes anything."""
+    params, units, report = fluid_parameters(scene)
+    params = step_parameters(scene, params, units, report)
+    drive_force(scene, SolidGeometry.from_scene(scene.geometry, wall_thickness_um=params.cutoff), params, units,
+                report)
 
 
 def _block_lengths(geometry: SolidGeometry, minimum: float):
@@ -243,10 +287,7 @@ def build(scene, device, *, seed: int | None = None, settings: WallSettings | No
 
     u_target = scene.flow_speed_um_s * 1e-6 / units.velocity_m_s
     shear = scene.flow.drive == "shear"
-    force, u_mean = (0.0, 0.0) if shear else estimate_body_force(geometry, params, u_target)
-    if scene.flow.body_force_pN > 0.0:
-        scale = scene.flow.body_force_pN * 1e-12 / units.force_N / force if force else 0.0
-        force, u_mean = force * scale, u_mean * scale
+    force, u_mean = drive_force(scene, geometry, params, units, report)
     rng = np.random.default_rng(seed + 1)
     fluid = types == FLUID_OUTER
     v = np.zeros_like(x)

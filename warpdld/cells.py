@@ -49,7 +49,7 @@ from .kernels.membrane_coupling import coupling_friction_rate, friction_for_no_s
 from .kernels.particle_types import FLUID_INNER, FLUID_OUTER, MEMBRANE
 from .membrane import MembraneModel, MembraneParameters, membrane_time_step, relax_fire
 from .model import make_model, make_state
-from .rbc_mesh import RBCMesh, load_rbc_mesh, mean_bond_length0, validate_mesh
+from .rbc_mesh import RBCMesh, load_cell_mesh, mean_bond_length0
 
 
 @dataclasses.dataclass(frozen=True)
@@ -75,22 +75,6 @@ def orientation_rotation(theta_deg: float, phi_deg: float) -> np.ndarray:
     ry = np.array([[math.cos(a), 0.0, math.sin(a)], [0.0, 1.0, 0.0], [-math.sin(a), 0.0, math.cos(a)]])
     rz = np.array([[math.cos(t), -math.sin(t), 0.0], [math.sin(t), math.cos(t), 0.0], [0.0, 0.0, 1.0]])
     return rz @ ry
-
-
-def load_cell_mesh(spec: str) -> RBCMesh:
-    """``builtin:rbc_1000`` or a file: .npz with the RBCMesh arrays, or any trimesh format (its
-    vertices are then also the stress-free shape)."""
-    if spec.startswith("builtin:"):
-        from .scene import _MESH_DIR  # the directory the scene validated the name against
-        return load_rbc_mesh(str(_MESH_DIR / (spec[8:] + ".npz")))
-    if spec.lower().endswith(".npz"):
-        return load_rbc_mesh(spec)
-    import trimesh
-
-    m = trimesh.load(spec, force="mesh", process=False)
-    v, t = np.asarray(m.vertices, np.float64), np.asarray(m.faces, np.int32)
-    validate_mesh(v, t, key="cells.mesh")
-    return RBCMesh(vertices=v, stress_free=v.copy(), triangles=t)
 
 
 #: Largest vertex force [k_BT/µm] at which the start shape counts as relaxed (at Table I's µ; the

@@ -3,11 +3,14 @@ verdict, resume.
 
 Contract with the CLI (``warpdld.cli``): ``run_scene(scene, out_dir, device, resume, *, flow_cache=None)
 -> exit code``. Bad input is raised as ``InputError`` during setup only (before anything useful
-exists), so the CLI can remove a directory it created; the output directory is checked for
-writability and free space before any work. Once the loop runs nothing is deleted and data is
-flushed after every report; a failure then is a ``RunError`` (one line; exit 2 when the output
-cannot be written, 3 when the simulation failed) and any other exception becomes a ``RunError``
-with exit 3 whose traceback is in ``<out_dir>/error.log``.
+exists): the checks that need no particles (``builder.check_scene``, the flow cache, on resume the
+checkpoint and the output file) come before anything is written, and a later one (Re of the
+pre-run's flow) removes the directory levels this call created; an existing directory keeps its
+files as they were. The output directory is checked for writability and free space before any
+work. Once the loop runs nothing is deleted and data is flushed after every report; a failure
+then is a ``RunError`` (one line; exit 2 when the output cannot be written, 3 when the simulation
+failed) and any other exception becomes a ``RunError`` with exit 3 whose traceback is in
+``<out_dir>/error.log``.
 
 A cell run (a cell and a body-force drive in dld or plates) first develops the flow without the cell
 (``warpdld.flow_prerun``; cached in ``flow_cache``, default ``$WARPDLD_CACHE/flows``), measures u_max
@@ -64,14 +67,14 @@ import numpy as np
 from . import __version__
 from .errors import InputError, RunError
 from .io.checkpoint import load_checkpoint, save_checkpoint
-from .io.h5 import H5Writer
+from .io.h5 import H5Writer, check_output_file
+from .io.paths import check_output_path
 from .kernels.particle_types import FLUID_INNER, MEMBRANE, NAMES, WALL
 from .scene import scene_to_dict
 
 CHECKPOINT_NAME = "checkpoint.ckpt"
 LOG_NAME = "log.jsonl"
 ERROR_LOG_NAME = "error.log"
-RE_LIMIT, MA_LIMIT = 0.3, 0.01
 #: Smallest default stall timeout [s] (``run.stall_timeout_s`` = 0: ten times the slowest report).
 MIN_STALL_TIMEOUT_S = 600.0
 #: Bytes per particle of one checkpoint (state, model, list reference) and the headroom asked for.
@@ -365,6 +368,43 @@ def prepare_output_dir(scene, out_dir: str, resume: bool) -> None:
         raise InputError("--resume", out_dir, f"a directory holding {CHECKPOINT_NAME}")
 
 
+def _missing_levels(path: str) -> list[str]:
+    """The levels of ``path`` that do not exist yet (what ``os.makedirs`` would create), deepest first."""
+    levels, path = [], os.path.abspath(path)
+    while not os.path.exists(path):
+        levels.append(path)
+        path = os.path.dirname(path)
+    return levels
+
+
+def _remove_empty(levels: list[str]) -> None:
+    """Remove created directory levels, deepest first, while they are empty (another run may have put
+    something into a shared parent such as runs/ since)."""
+    for d in levels:
+        try:
+            os.rmdir(d)
+        except OSError:
+            return
+
+
+def load_resume(scene, out_dir: str) -> tuple[dict, dict]:
+    """(arrays, meta) of ``out_dir``'s checkpoint, after checking that it belongs to ``scene`` and that
+    the output file can be continued: nothing in ``out_dir`` is touched before these pass."""
+    ckpt_path = os.path.join(out_dir, CHECKPOINT_NAME)
+    arrays, ck = load_checkpoint(ckpt_path)
+    if not isinstance(ck, dict) or _resume_key(ck.get("config", {})) != _resume_key(scene_to_dict(scene)):
+        raise InputError("--resume", out_dir, "a checkpoint of this scene (only run.steps, run.time_s, "
+                         "run.rows, run.verdict, run.stall_timeout_s and run.checkpoint_interval may change)")
+    from .flow_prerun import needs_prerun
+
+    if needs_prerun(scene) and ck.get("flow_prerun") is None:
+        raise InputError("--resume", out_dir, "a checkpoint holding the flow pre-run's numbers (written by an "
+                         "older warpdld?)")
+    # H5Writer.resume opens it for appending, which would create a missing one
+    check_output_file(os.path.join(out_dir, scene.output.h5_name), "output file")
+    return arrays, ck
+
+
 def _json_log(out_dir: str):
     path = os.path.join(out_dir, LOG_NAME)
 
@@ -412,12 +452,25 @@ def run_scene(scene, out_dir: str, device: str, resume: bool, *, flow_cache: str
     if scene.output.usd and "particles" not in scene.output.fields and not scene.cells.count:
         raise InputError("output.usd", True, "false, or output.fields with `particles` (a flow-only scene "
                          "has no cell to export)")
-    print(f"warpdld {__version__} on {device}: {scene.source}", flush=True)
-    prepare_output_dir(scene, out_dir, resume)
-    log = _json_log(out_dir)
+    from .builder import check_scene
+    from .flow_prerun import default_cache_dir, needs_prerun
+
+    check_scene(scene)
+    if needs_prerun(scene) and not resume:
+        check_output_path("--flow-cache", flow_cache or default_cache_dir(), "dir")
+    created = _missing_levels(out_dir)
     try:
-        return _run_job(scene, out_dir, device, resume, flow_cache, log)
-    except (InputError, RunError, KeyboardInterrupt):
+        prepare_output_dir(scene, out_dir, resume)
+        resumed = load_resume(scene, out_dir) if resume else None
+        print(f"warpdld {__version__} on {device}: {scene.source}", flush=True)  # after the input checks
+        return _run_job(scene, out_dir, device, resumed, flow_cache, _json_log(out_dir))
+    except InputError:
+        # bad input found during setup (e.g. Re of the pre-run's flow): remove what this call created
+        if created:
+            shutil.rmtree(created[0], ignore_errors=True)
+            _remove_empty(created[1:])
+        raise
+    except (RunError, KeyboardInterrupt):
         raise
     except OSError as e:
         if e.errno in _DISK_ERRORS:
@@ -432,26 +485,20 @@ def _stage(text: str):
     print(f"  [{time.strftime('%H:%M:%S')}] {text}", flush=True)
 
 
-def _run_job(scene, out_dir, device, resume, flow_cache, log) -> int:
+def _run_job(scene, out_dir, device, resumed, flow_cache, log) -> int:
+    """The run; ``resumed``: :func:`load_resume`'s (arrays, meta), or None for a new run."""
     from .analysis.dld_cell import default_rows, verdict
-    from .builder import build_run, make_simulation
+    from .builder import MA_LIMIT, RE_LIMIT, build_run, make_simulation
     from .flow_prerun import develop_flow, needs_prerun
 
     h5_path = os.path.join(out_dir, scene.output.h5_name)
     ckpt_path = os.path.join(out_dir, CHECKPOINT_NAME)
-    arrays = ck = None
-    if resume:
-        arrays, ck = load_checkpoint(ckpt_path)
-        if _resume_key(ck.get("config", {})) != _resume_key(scene_to_dict(scene)):
-            raise InputError("--resume", out_dir, "a checkpoint of this scene (only run.steps, run.time_s, "
-                             "run.rows, run.verdict, run.stall_timeout_s and run.checkpoint_interval may change)")
+    resume = resumed is not None
+    arrays, ck = resumed or (None, None)
     dev = flow_info = None
     if needs_prerun(scene):
         if resume:
-            flow_info = ck.get("flow_prerun")
-            if flow_info is None:
-                raise InputError("--resume", out_dir, "a checkpoint holding the flow pre-run's numbers (written "
-                                 "by an older warpdld?)")
+            flow_info = ck["flow_prerun"]
         else:
             _stage("flow-only pre-run: developing the flow without the cell (u_max, U_ave for Ca)")
             dev = develop_flow(scene, device, flow_cache, log=_stage)
@@ -473,8 +520,6 @@ def _run_job(scene, out_dir, device, resume, flow_cache, log) -> int:
     judged = g.kind == "dld" and cells is not None and g.row_shift_um > 0.0
     rows_target = (scene.run.rows or default_rows(g.spacing_um, g.row_shift_um)) if judged else 0
     total = run_length(scene, derived["dt_s"])
-    log({"event": "start", "scene": scene.source, "device": device, "resume": resume, "rows_target": rows_target,
-         "steps_limit": total, "derived": derived})
 
     _stage("compiling kernels and building the neighbour list")
     sim = make_simulation(scene, device, model, state, walls, meta, developed=flow_info is not None)
@@ -494,6 +539,9 @@ def _run_job(scene, out_dir, device, resume, flow_cache, log) -> int:
         writer = new_output(h5_path, scene, meta, derived, flow_info, x0)
         if x0 is not None:
             track = np.array([[0.0, *x0.mean(axis=0)[:2]]])
+    # after every input check of the setup: a rejected resume leaves the log as it was
+    log({"event": "start", "scene": scene.source, "device": device, "resume": resume, "rows_target": rows_target,
+         "steps_limit": total, "derived": derived})
     last_raw = sampler.raw() if sampler is not None else None
     # resumed, the next report's flow window begins at the last report, not at the checkpoint
     if resume and last_raw is not None and "report_window/sums" in arrays:

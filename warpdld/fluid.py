@@ -270,6 +270,11 @@ def choose_parameters(number_density: float = 9.0, eta_phys_Pas: float = 1.2e-3,
     physical inputs: Re = m n G u_sim/η_sim = m n G K/η_sim² gives η_sim = √(m n G K / Re). The
     sound speed follows from Ma = u_sim/c, then p0 from c² = α p0/(m d0).
 
+    Known limit: Re, Ma and the Courant numbers of dt do not depend on u_target, but the flow's speed
+    over the thermal speed, u_sim/√(k_BT/m) = √(Re K/(n G)), grows as √u_target and the viscous
+    heating with u_target: :data:`warpdld.scene.MAX_FLOW_SPEED_UM_S` bounds u_max where it stays
+    within 0.5 % of k_BT (measured; 6 × 10⁴ k_BT at 1e12 µm/s).
+
     Args:
         number_density: n [µm⁻³]. eta_phys_Pas: η [Pa s]. temperature_K: T [K].
         u_target_um_s: u_max of the flow [µm/s]. length_scale_um: G, the gap [µm].

@@ -82,6 +82,9 @@ def mean_bond_length0(mesh: RBCMesh) -> float:
 def load_rbc_mesh(path: str = _DATA_FILE) -> RBCMesh:
     """The shipped 1000-vertex cell (or a file with the same arrays), validated."""
     with np.load(path) as data:
+        if not {"vertices", "stress_free", "triangles"} <= set(data.files):
+            raise InputError("mesh.arrays", data.files, "an .npz holding the arrays vertices, stress_free and "
+                             "triangles")
         mesh = RBCMesh(vertices=np.array(data["vertices"], dtype=np.float64),
                        stress_free=np.array(data["stress_free"], dtype=np.float64),
                        triangles=np.array(data["triangles"], dtype=np.int32))
@@ -89,6 +92,31 @@ def load_rbc_mesh(path: str = _DATA_FILE) -> RBCMesh:
     validate_mesh(mesh.stress_free, mesh.triangles, expected_vertices=RBC_VERTEX_COUNT,
                   key="mesh.stress_free")
     return mesh
+
+
+def load_cell_mesh(spec: str) -> RBCMesh:
+    """``builtin:<name>`` (``warpdld/data/<name>.npz``) or a mesh file: .npz with the RBCMesh arrays, or
+    any trimesh format (its vertices are then also the stress-free shape).
+
+    Raises:
+        InputError: ``cells.mesh`` naming the file, when it is unreadable or not a valid closed mesh.
+    """
+    if spec.startswith("builtin:"):
+        return load_rbc_mesh(os.path.join(os.path.dirname(_DATA_FILE), spec[8:] + ".npz"))
+    try:
+        if spec.lower().endswith(".npz"):
+            return load_rbc_mesh(spec)
+        import trimesh
+
+        m = trimesh.load(spec, force="mesh", process=False)
+        v, t = np.asarray(m.vertices, np.float64), np.asarray(m.faces, np.int32)
+        validate_mesh(v, t)
+        return RBCMesh(vertices=v, stress_free=v.copy(), triangles=t)
+    except InputError as e:
+        raise InputError("cells.mesh", spec, f"{e.allowed} ({e.key}: {e.value})") from None
+    except Exception as e:  # noqa: BLE001 (the parsers of numpy, zipfile and trimesh raise many types)
+        raise InputError("cells.mesh", spec, f"a mesh file numpy or trimesh can read ({type(e).__name__}: "
+                         f"{e})") from None
 
 
 def validate_mesh(vertices: np.ndarray, triangles: np.ndarray, expected_vertices: int | None = None,
@@ -106,6 +134,8 @@ def validate_mesh(vertices: np.ndarray, triangles: np.ndarray, expected_vertices
     if vertices.ndim != 2 or vertices.shape[1] != 3 or not np.all(np.isfinite(vertices)):
         raise InputError(f"{key}.vertices", vertices.shape, "finite array of shape [n, 3]")
     n = len(vertices)
+    if n == 0 or len(triangles) == 0:
+        raise InputError(f"{key}.triangles", "none", "a non-empty triangulation")
     if expected_vertices is not None and n != expected_vertices:
         raise InputError(f"{key}.vertices", n, f"{expected_vertices} vertices")
     if triangles.ndim != 2 or triangles.shape[1] != 3 or not np.issubdtype(triangles.dtype, np.integer):

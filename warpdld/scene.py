@@ -51,8 +51,27 @@ def _circle_distance(dx: float, dy: float, diameter: float) -> float:
 POST_SHAPES: dict[str, Callable[[float, float, float], float]] = {"circle": _circle_distance}
 
 
+#: Largest step count, interval or step number: the step counter on the device is an int32
+#: (``State.step_counter``; the samplers' start steps are int32 kernel arguments too).
+MAX_STEPS = 2**31 - 1
+#: Largest seed: the membrane-viscosity noise takes it as an int32 (the pair noise keeps its low 32
+#: bits, so a larger seed would repeat a smaller one's noise).
+MAX_SEED = 2**31 - 1
+_STEPS_WHY = "the device's int32 step counter"
+#: Largest flow speed [µm/s]: flow.target_umax_um_s, or γ̇h/2 of the shear drive. The fluid chooser
+#: keeps Re, Ma and the Courant numbers at any speed, but not the flow's speed over the particles'
+#: thermal speed √(k_BT/m), which grows as √u_max, and the viscous heating grows as u_max. Measured on
+#: the CPU test scene (dld λ 16, D 5 µm, n 3 µm⁻³, r_c 1.5 µm) over steps 1200-1500 (one viscous time):
+#: T_z = m⟨v_z²⟩/k_BT 1.000 ± 0.003 at 1e3, 1e4 and 3e4 µm/s, 1.005 at 1e5 (the 0.5 % the time step is
+#: calibrated to, ``warpdld.fluid.FRICTION_COURANT``), 1.010 at 3e5, 1.050 at 1e6; at 1e12, 6e4 by step 300.
+MAX_FLOW_SPEED_UM_S = 1.0e5
+_SPEED_WHY = ("beyond it the viscous heating exceeds 0.5 % of k_BT: the fluid chooser keeps Re and Ma, not "
+              "the flow's speed over the thermal speed")
+
+
 def _f(default, unit: str, doc: str, **limits):
-    """A documented scene field. ``limits``: gt/ge/lt/le bounds, ``choices``, ``lengths`` of a list."""
+    """A documented scene field. ``limits``: gt/ge/lt/le bounds, ``why`` (the reason of a bound, shown
+    with it), ``choices``, ``lengths`` of a list."""
     return dataclasses.field(default=default, metadata={"unit": unit, "doc": doc, **limits})
 
 
@@ -130,9 +149,10 @@ class Flow:
     """``[flow]``: the driving body force along x and the capillary number."""
 
     body_force_pN: float = _f(0.0, "pN", "body force per fluid particle along x; 0 = chosen from "
-                              "target_umax_um_s", ge=0)
+                              "target_umax_um_s; a larger one scales the design flow, which must keep Re < 0.3 "
+                              "and Ma < 0.01 (Ma < 1 with run.force)", ge=0)
     target_umax_um_s: float = _f(1000.0, "µm/s", "maximum velocity in the gap the body force is chosen for",
-                                 gt=0)
+                                 gt=0, le=MAX_FLOW_SPEED_UM_S, why=_SPEED_WHY)
     capillary_number: float = _f(0.0, "", "Ca = γ̇ηD_r/µ with γ̇ = u_max/G (or flow.shear_rate_per_s); "
                                  "> 0 sets µ (and κ, ka, kd, kv by the same factor, Γ fixed); 0 = use "
                                  "shear_modulus_uN_m", ge=0)
@@ -140,13 +160,14 @@ class Flow:
     drive: str = _f("body_force", "", "`body_force` (pressure-driven flow along x) or `shear` (plates "
                     "only: plane Couette flow, the top plate moving at +γ̇h/2 and the bottom one at "
                     "−γ̇h/2 along x, no body force)", choices=("body_force", "shear"))
-    shear_rate_per_s: float = _f(0.0, "1/s", "γ̇ of the `shear` drive (> 0 there; it also sets Ca)", ge=0)
+    shear_rate_per_s: float = _f(0.0, "1/s", "γ̇ of the `shear` drive (> 0 there, with γ̇h/2 at most the "
+                                 "largest target_umax_um_s; it also sets Ca)", ge=0)
     prerun_steps: int = _f(0, "steps", "length of the flow-only pre-run of a cell run (a cell and the "
                            "`body_force` drive in dld or plates): the flow is developed without the "
                            "cell, u_max and U_ave are measured in its last third (they set Ca and "
                            "u_RBC/U_ave), the body force is rescaled if u_max misses target_umax_um_s "
                            "by > 5 %, and the cell is placed into it; 0 = six viscous times G²ρ/η. "
-                           "Cached (`warpdld run --flow-cache`)", ge=0)
+                           "Cached (`warpdld run --flow-cache`)", ge=0, le=MAX_STEPS, why=_STEPS_WHY)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -156,21 +177,24 @@ class Run:
     dt_s: float = _f(0.0, "s", "time step in physical time, at most the stability limit the chooser "
                      "picks (a larger one is refused); 0 = that limit", ge=0)
     steps: int = _f(0, "", "number of steps; 0 = no step limit. The run stops at the first reached of "
-                    "steps, time_s, rows and the verdict (`-o run.steps=N` caps any run)", ge=0)
+                    "steps, time_s, rows and the verdict (`-o run.steps=N` caps any run)", ge=0, le=MAX_STEPS,
+                    why=_STEPS_WHY)
     time_s: float = _f(0.0, "s", "physical time to simulate; 0 = no time limit", ge=0)
     rows: int = _f(0, "", "rows of posts the cell crosses before the run ends (dld with a cell); 0 = 2n, "
-                   "n = λ/Δλ (the paper's I_d needs at least 2n rows)", ge=0)
+                   "n = λ/Δλ (the paper's I_d needs at least 2n rows)", ge=0, le=MAX_STEPS,
+                   why="a row takes at least one step of the int32 step counter")
     verdict: bool = _f(True, "", "end a dld cell run as soon as the verdict rule decides its mode (a "
                        "zigzag confirmed by two lane switches at most n+1 rows apart; docs/cells.md); "
                        "false = run to `rows`")
     stall_timeout_s: float = _f(0.0, "s", "watchdog: wall-clock time without a report after which the "
                                 "run ends with exit 3 and a checkpoint of the last good report; 0 = "
                                 "ten times the slowest report interval so far, at least 600 s", ge=0)
-    seed: int = _f(1, "", "seed of the thermal noise and of the initial particle positions", ge=0)
+    seed: int = _f(1, "", "seed of the thermal noise and of the initial particle positions", ge=0,
+                   le=MAX_SEED, why="the membrane noise takes an int32 seed")
     device: str = _f("auto", "", "`auto` (first CUDA device, else cpu), `cpu`, `cuda` or `cuda:N`; "
                      "`--device` overrides it")
     checkpoint_interval: int = _f(10000, "steps", "steps between checkpoints (one is always written at "
-                                  "the end); 0 = only at the end", ge=0)
+                                  "the end); 0 = only at the end", ge=0, le=MAX_STEPS, why=_STEPS_WHY)
     force: bool = _f(False, "", "start even when Re ≥ 0.3 or Ma ≥ 0.01")
 
 
@@ -178,18 +202,18 @@ class Run:
 class Output:
     """``[output]``: what goes into the HDF5 file (layout in ``warpdld/io/h5.py``) and how often."""
 
-    interval: int = _f(1000, "steps", "steps between reports", gt=0)
+    interval: int = _f(1000, "steps", "steps between reports", gt=0, le=MAX_STEPS, why=_STEPS_WHY)
     fields: tuple[str, ...] = _f(("stats", "flow_field", "cell"), "", "groups to write, a subset of "
                                  + ", ".join(f"`{n}`" for n in OUTPUT_FIELDS) + " (cell: only with a cell)",
                                  choices=OUTPUT_FIELDS)
     h5_name: str = _f("out.h5", "", "HDF5 file name inside the output directory")
     usd: bool = _f(False, "", "also export a USD trajectory at the end of the run")
     usd_interval: int = _f(0, "steps", "steps between USD frames, a multiple of interval; 0 = interval",
-                           ge=0)
+                           ge=0, le=MAX_STEPS, why=_STEPS_WHY)
     flow_grid_um: float = _f(1.0, "µm", "bin size of the averaged flow field", gt=0)
     flow_average_start_step: int = _f(-1, "steps", "first step of the time-averaged flow field and of "
                                       "the final flow analysis; -1 = two viscous times G²ρ/η (the flow "
-                                      "has developed by then)", ge=-1)
+                                      "has developed by then)", ge=-1, le=MAX_STEPS, why=_STEPS_WHY)
 
 
 _SECTIONS: dict[str, type] = {"geometry": Geometry, "fluid": Fluid, "cells": Cells, "flow": Flow,
@@ -363,10 +387,12 @@ def _allowed(tp, meta) -> str:
     if "choices" in meta:
         opts = ", ".join(repr(c) for c in meta["choices"])
         text = f"{text} among {opts}" if typing.get_origin(tp) is tuple else f"one of {opts}"
-    bounds = [f"{op} {meta[k]:g}" for k, op in (("gt", ">"), ("ge", ">="), ("lt", "<"), ("le", "<="))
-              if k in meta]
+    bounds = [f"{op} {meta[k] if tp is int else format(meta[k], 'g')}"
+              for k, op in (("gt", ">"), ("ge", ">="), ("lt", "<"), ("le", "<=")) if k in meta]
     if bounds:
         text += (", each " if typing.get_origin(tp) is tuple else " ") + " and ".join(bounds)
+    if "why" in meta:
+        text += f" ({meta['why']})"
     return text + (f" [{meta['unit']}]" if meta.get("unit") else "")
 
 
@@ -383,9 +409,14 @@ def _coerce(key: str, value, tp, meta):
 
 def _scalar(bad: InputError, value, tp, meta):
     if tp is float:
-        if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
             raise bad
-        value = float(value)
+        try:
+            value = float(value)
+        except OverflowError:  # an integer beyond the float range
+            raise bad from None
+        if not math.isfinite(value):
+            raise bad
     elif tp is int:
         if isinstance(value, bool) or not isinstance(value, int):
             raise bad
@@ -462,10 +493,18 @@ def _resolve_cells(scene: Scene):
                                                                      BUILTIN_MESHES) + " or a mesh file")
     elif not c.mesh.lower().endswith(MESH_SUFFIXES):
         raise InputError("cells.mesh", c.mesh, "a mesh file ending in " + ", ".join(MESH_SUFFIXES))
-    elif not os.path.isfile(c.mesh) or not os.access(c.mesh, os.R_OK):
+    else:
         shown = os.path.relpath(c.mesh)  # as the user wrote it, when below the working directory
-        raise InputError("cells.mesh", c.mesh if shown.startswith("..") else shown,
-                         "an existing, readable mesh file")
+        shown = c.mesh if shown.startswith("..") else shown
+        if not os.path.isfile(c.mesh) or not os.access(c.mesh, os.R_OK):
+            raise InputError("cells.mesh", shown, "an existing, readable mesh file")
+        if c.count:  # its contents, before a run makes anything (the builder loads it again)
+            from .rbc_mesh import load_cell_mesh
+
+            try:
+                load_cell_mesh(c.mesh)
+            except InputError as e:
+                raise InputError(e.key, shown, e.allowed) from None
     lx, ly, lz = g.box_um
     if not c.center_um:
         center = (0.0, 0.5 * ly, 0.5 * lz) if g.kind == "dld" else (0.5 * lx, 0.5 * ly, 0.5 * lz)
@@ -507,6 +546,10 @@ def _check_flow(scene: Scene) -> None:
                          "(`shear` needs plates)")
     if f.drive == "shear" and not f.shear_rate_per_s > 0.0:
         raise InputError("flow.shear_rate_per_s", f.shear_rate_per_s, "> 0 with flow.drive = `shear`")
+    if scene.flow_speed_um_s > MAX_FLOW_SPEED_UM_S:  # the shear drive's plates (target_umax_um_s: a field bound)
+        limit = 2 * MAX_FLOW_SPEED_UM_S / scene.box_um[2]
+        raise InputError("flow.shear_rate_per_s", f.shear_rate_per_s, f"<= {limit:.4g} [1/s]: plates at ±γ̇h/2 "
+                         f"<= {MAX_FLOW_SPEED_UM_S:g} µm/s ({_SPEED_WHY})")
 
 
 def _check_run(scene: Scene) -> None:

@@ -94,17 +94,20 @@ def load_checkpoint(path: str) -> tuple[dict[str, np.ndarray], dict]:
         raise InputError(key, path, "a complete checkpoint (checksum mismatch: truncated or corrupt)")
     (hlen,) = struct.unpack_from("<Q", body, len(MAGIC))
     start = len(MAGIC) + 8
-    header = json.loads(body[start:start + hlen])
-    if header["format_version"] != FORMAT_VERSION:
-        raise InputError(key, path, f"checkpoint format version {FORMAT_VERSION} "
-                         f"(file has {header['format_version']})")
-    data = memoryview(body)[start + hlen:]
-    arrays = {}
-    for e in header["arrays"]:
-        dtype = npformat.descr_to_dtype(_tuples(e["descr"]))
-        buf = data[e["offset"]:e["offset"] + e["nbytes"]]
-        arrays[e["name"]] = np.frombuffer(buf, dtype=dtype).reshape(e["shape"]).copy()
-    return arrays, header["meta"]
+    try:  # a valid checksum over a header that is not ours: written by other code, not torn
+        header = json.loads(body[start:start + hlen])
+        if header["format_version"] != FORMAT_VERSION:
+            raise InputError(key, path, f"checkpoint format version {FORMAT_VERSION} "
+                             f"(file has {header['format_version']})")
+        data = memoryview(body)[start + hlen:]
+        arrays = {}
+        for e in header["arrays"]:
+            dtype = npformat.descr_to_dtype(_tuples(e["descr"]))
+            buf = data[e["offset"]:e["offset"] + e["nbytes"]]
+            arrays[e["name"]] = np.frombuffer(buf, dtype=dtype).reshape(e["shape"]).copy()
+        return arrays, header["meta"]
+    except (ValueError, KeyError, TypeError) as e:
+        raise InputError(key, path, f"a warpdld checkpoint with a readable header ({type(e).__name__})") from None
 
 
 def _tuples(descr):
