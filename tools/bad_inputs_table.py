@@ -56,6 +56,14 @@ CASES = [
     ("validation switch not 1/0/-1", None, ["validate", "poiseuille", "--device", "cpu", "--quick",
                                             "--match-wall-pressure", "2"]),
     ("missing output file", None, ["export-usd", "nosuch.h5"]),
+    ("output file that is not HDF5", "not an HDF5 file\n", ["plot", "bad.toml"]),
+    ("seed beyond the device's 32-bit keys", None, ["run", "default", "-o", "run.seed=18446744073709551617"]),
+    ("unwritable output directory", None, ["run", "default", "--device", "cpu", "--out", "/proc/warpdld-run"]),
+    ("non-finite value in a sweep grid",
+     "[sweep]\nscene = \"default\"\n[grid]\nflow.capillary_number = [nan, 0.1]\n",
+     ["sweep", "run", "bad.toml", "--workspace", "ws"]),
+    ("one sweep key given twice", "[sweep]\nscene = \"default\"\n[grid]\nrun.seed = [1, 2]\n\"run.seed\" = [1, 3]\n",
+     ["sweep", "run", "bad.toml", "--workspace", "ws"]),
 ]
 
 
