@@ -39,9 +39,13 @@ def default_what(h5_path: str) -> str:
     """
     check_output_file(h5_path)
     with reading(h5_path), h5py.File(h5_path, "r") as f:
-        for what in ("cell", "particles"):
-            if f"fields/{what}" in f:
-                return what
+        return _held(f, h5_path)
+
+
+def _held(f: h5py.File, h5_path: str) -> str:
+    for what in ("cell", "particles"):
+        if f"fields/{what}" in f:
+            return what
     raise InputError("OUT.h5", h5_path, "a file with /fields/cell or /fields/particles (output.fields "
                      "with `cell` or `particles`)")
 
@@ -69,12 +73,12 @@ def export_usd(h5_path: str, usd_path: str, what: str | None = None, every_steps
     if not usd_path.endswith(SUFFIXES):
         raise InputError("--out", usd_path, "a USD file: " + ", ".join(SUFFIXES))
     check_output_path("--out", usd_path)
-    what = what or default_what(h5_path)
     try:
         from pxr import Sdf, Tf, Usd, UsdGeom, Vt
     except ImportError:
         raise InputError("usd", "usd-core", "the usd-core package installed (pip install usd-core)") from None
     with reading(h5_path), h5py.File(h5_path, "r") as f:
+        what = what or _held(f, h5_path)
         if f"fields/{what}" not in f:
             raise InputError("what", what, f"a group the file holds (it has no /fields/{what})")
         rows = f[f"fields/{what}"]
