@@ -19,7 +19,6 @@ import tomllib
 
 from . import __version__
 from .errors import InputError, RunError
-from .io.paths import check_output_path
 
 _DEVICE_HELP = "cpu, cuda or cuda:N (default: the first CUDA device, else cpu)"
 
@@ -197,7 +196,6 @@ def _run(args, extra) -> int:
         raise InputError("--out", out, "an existing output directory to --resume")
     if not args.resume and existed and os.listdir(out):
         raise InputError("--out", out, "a new or empty directory (or --resume to continue it)")
-    check_output_path("--out", out, "dir")
     wp = _init_warp()
     wp.config.log_level = wp.LOG_WARNING  # progress lines, not kernel-cache lines
     from . import driver

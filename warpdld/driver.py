@@ -348,6 +348,7 @@ class _Watchdog:
 def prepare_output_dir(scene, out_dir: str, resume: bool) -> None:
     """Before any work: the directory exists or can be made, a file can be written there, and its disk
     has room for two checkpoints and the reports (a rough bound); else InputError naming --out."""
+    check_output_path("--out", out_dir, "dir")  # what cannot be made is refused before makedirs makes part of it
     try:
         os.makedirs(out_dir, exist_ok=True)
         probe = os.path.join(out_dir, f".warpdld-write-test-{os.getpid()}")
