@@ -12,7 +12,8 @@ import os
 import sys
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-KEYS = ("force_pN", "config", "row_shift_um", "match_wall_pressure", "inner_viscosity_ratio", "shear_rate_per_s",
+KEYS = ("force_pN", "config", "row_shift_um", "match_wall_pressure", "inner_viscosity_ratio", "viscosity_ratio",
+        "cytosol_mass", "seed", "shear_rate_per_s",
         "particles", "steps")
 
 

@@ -59,18 +59,18 @@ def step_parameters(scene, params, units, report):
 
     ``run.dt_s`` > 0 sets dt, which must not exceed the one the chooser picked: the smallest of the
     stability limits (pair-friction Courant number and sound Courant number, ``report["dt_limits"]``;
-    divided by the contrast's friction factor with a cell of C > 1). ``report``'s dt and step counts
+    divided by the contrast's friction factor with a cell of C > 1 and ``cells.cytosol_mass = "solvent"``).
+    ``report``'s dt and step counts
     follow (in place)."""
-    if scene.cells.count and scene.cells.viscosity_ratio != 1.0:  # cytosol C η: inner pairs, dt / C
-        params = params.with_viscosity_ratio(scene.cells.viscosity_ratio)
+    if scene.cells.count and scene.cells.viscosity_ratio != 1.0:  # cytosol C η (dt / s unless "matched")
+        params = params.with_viscosity_ratio(scene.cells.viscosity_ratio, scene.cells.cytosol_mass)
     if scene.cells.count:
         # the fluid next to a membrane feels the coupling's friction too: the explicit friction limit
         # binds their sum (measured: at the fluid's own limit the membrane heats to 14 k_BT in 60
-        # steps; docs/fluid.md "Time step"), the cytosol's with its friction factor s
+        # steps; docs/fluid.md "Time step"), the cytosol's with what its friction exceeds λ by
         from .cells import scene_coupling_friction_rate
 
-        cytosol_excess = (max(1.0, params.inner_friction_scale) - 1.0) * params.friction_rate
-        params = params.with_added_friction(cytosol_excess + scene_coupling_friction_rate(scene, params))
+        params = params.with_added_friction(params.cytosol_friction_excess + scene_coupling_friction_rate(scene, params))
     if scene.run.dt_s > 0.0:
         limit_s = params.dt * units.time_s
         if scene.run.dt_s > limit_s * (1.0 + 1e-9):

@@ -178,9 +178,9 @@ class CellsInFluid:
         self.gamma = coupling.friction_scale * friction_for_no_slip(
             fluid_params.eta, vertex_area, fluid_params.number_density, cutoff, coupling.exponent)
         self.coupling = make_coefficients(self.gamma, cutoff, coupling.exponent, fluid_params.kT, fluid_params.dt)
-        # the friction rate the membrane adds to the fluid next to it (× C on the cytosol side): the
-        # explicit step needs dt (μ_fluid + this) below its friction Courant limit
-        self.coupling_friction_rate = max(1.0, fluid_params.inner_viscosity_ratio) * coupling_friction_rate(
+        # the friction rate the membrane adds to the fluid next to it (× C / mass scale on the cytosol
+        # side): the explicit step needs dt (μ_fluid + this) below its friction Courant limit
+        self.coupling_friction_rate = cytosol_side_factor(fluid_params) * coupling_friction_rate(
             self.gamma, vertex_area, fluid_params.mass, cutoff, coupling.exponent)
         self.dt, self.membrane_seed = float(fluid_params.dt), int(membrane_seed)
         self.membrane.set_noise_seed(self.membrane_seed)  # before any capture (a host write)
@@ -290,8 +290,8 @@ class CellsInFluid:
 
 def add_cells(scene, model, state, meta, device, *, coupling: CouplingSettings = CouplingSettings()):
     """Append the scene's cell(s) to a built fluid (``warpdld.builder.build``): membrane vertices as
-    MEMBRANE particles at the tail (at rest, fluid mass, in the model's relaxed shape), the fluid
-    inside labelled FLUID_INNER.
+    MEMBRANE particles at the tail (at rest, of ``SDPDParams.vertex_mass_scale`` × the fluid's mass, in
+    the model's relaxed shape), the fluid inside labelled FLUID_INNER (``weigh_cytosol``).
 
     Returns (model, state, cells): new Model and State holding the extra particles, and the
     ``CellsInFluid`` to assign to ``Simulation.cells``, with ``substeps`` from the membrane's stable
@@ -315,36 +315,64 @@ def add_cells(scene, model, state, meta, device, *, coupling: CouplingSettings =
     omega = np.concatenate([state.particle_omega.numpy(), np.zeros((nv, 3), np.float32)])
     types = np.concatenate([types, np.full(nv, MEMBRANE, np.int32)])
     box = model.box
-    new_model = make_model(types, np.concatenate([model.particle_mass.numpy(), np.full(nv, params.mass, np.float32)]),
+    vertex_mass = params.mass * params.vertex_mass_scale
+    new_model = make_model(types, np.concatenate([model.particle_mass.numpy(), np.full(nv, vertex_mass, np.float32)]),
                            np.concatenate([model.particle_inertia.numpy(), np.full(nv, params.inertia, np.float32)]),
                            model.box_lengths, model.box_periodic, model.box_shift, device=device)
     new_model.replica_body_force.assign(model.replica_body_force.numpy())
     new_model.replica_body_force_flip.assign(model.replica_body_force_flip.numpy())
     new_state = make_state(x, v, omega, device=device)
     stiffness = membrane_time_step(MembraneModel(mesh, sim_membrane, device="cpu", dtype=wp.float64,
-                                                 area0=c.area_um2, volume0=c.volume_um3), vertices, params.mass)
+                                                 area0=c.area_um2, volume0=c.volume_um3), vertices, vertex_mass)
     cells = CellsInFluid(mesh, sim_membrane, params, box, offset, n, device,
                          area0_um2=c.area_um2, volume0_um3=c.volume_um3, coupling=coupling,
                          membrane_seed=scene.run.seed, substeps=stiffness.substeps(params.dt))
     cells.bounce.label_fluid(new_model.particle_type, new_model.particle_replica, new_state.particle_x)
     labelled = new_model.particle_type.numpy()
+    weigh_cytosol(new_model, new_state, labelled == FLUID_INNER, params.inner_mass_scale)
     meta.update(cell_parameters=physical, vertex_offset=offset, membrane_time_step=stiffness,
                 inner_fluid_count=int((labelled == FLUID_INNER).sum()),
                 fluid_count=int(((labelled == FLUID_INNER) | (labelled == FLUID_OUTER)).sum()))
     return new_model, new_state, cells
 
 
+def weigh_cytosol(model, state, inner: np.ndarray, scale: float) -> None:
+    """Cytosol particles (mask ``inner``) get ``scale`` × their mass and moment of inertia
+    (``SDPDParams.inner_mass_scale``), and their velocities about the cytosol's mean and their spins
+    1/√scale ×, so that they start at k_BT."""
+    if scale == 1.0 or not inner.any():
+        return
+    root = math.sqrt(scale)
+    for name in ("particle_mass", "particle_inertia"):
+        a = getattr(model, name).numpy()
+        a[inner] *= np.float32(scale)
+        getattr(model, name).assign(a)
+    v = state.particle_v.numpy()
+    mean = v[inner].mean(axis=0)
+    v[inner] = mean + (v[inner] - mean) / root
+    state.particle_v.assign(v)
+    omega = state.particle_omega.numpy()
+    omega[inner] /= root
+    state.particle_omega.assign(omega)
+
+
+def cytosol_side_factor(fluid_params) -> float:
+    """The larger side's coupling friction rate over the solvent side's: C γ on cytosol particles of
+    ``inner_mass_scale`` × m gives C / mass scale there (1 on the solvent side)."""
+    return max(1.0, fluid_params.inner_viscosity_ratio / fluid_params.inner_mass_scale)
+
+
 def scene_coupling_friction_rate(scene, fluid_params, coupling: CouplingSettings = CouplingSettings()) -> float:
     """μ_c [1/τ] that the scene's cell adds to the friction rate of the fluid next to its membrane
-    (×C on the cytosol side): the number ``CellsInFluid.coupling_friction_rate`` holds, known before
-    the cell is built, so that the builder can choose dt for the sum of the two rates."""
+    (× ``cytosol_side_factor`` on the cytosol side): the number ``CellsInFluid.coupling_friction_rate``
+    holds, known before the cell is built, so that the builder can choose dt for the sum of the two rates."""
     c = scene.cells
     cutoff = coupling.cutoff_um or fluid_params.cutoff
     vertex_area = c.area_um2 / load_cell_mesh(c.mesh).vertex_count
     gamma = coupling.friction_scale * friction_for_no_slip(
         fluid_params.eta, vertex_area, fluid_params.number_density, cutoff, coupling.exponent)
-    return max(1.0, c.viscosity_ratio) * coupling_friction_rate(gamma, vertex_area, fluid_params.mass, cutoff,
-                                                                coupling.exponent)
+    side = cytosol_side_factor(fluid_params.with_viscosity_ratio(c.viscosity_ratio, c.cytosol_mass))
+    return side * coupling_friction_rate(gamma, vertex_area, fluid_params.mass, cutoff, coupling.exponent)
 
 
 def cell_parameters(scene, meta) -> MembraneParameters:

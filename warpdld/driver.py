@@ -132,6 +132,18 @@ def derived_numbers(scene, meta, flow=None) -> dict:
     else:
         mu, kappa = c.shear_modulus_uN_m * 1e-6, c.bending_kT * kT
     scene_mu = c.shear_modulus_uN_m * 1e-6
+    cell = {}
+    if meta.get("cells") is not None:
+        # the cell's inertia: its mass (vertices and cytosol, ``fluid.CYTOSOL_MASS_MODES``) over the fluid it
+        # displaces, and its Stokes number St = τ_p γ̇, τ_p = (2/9) ρ_cell (D_r/2)²/η of a sphere
+        mass = (meta["cells"].membrane.vertex_count * params.vertex_mass_scale
+                + meta["inner_fluid_count"] * params.inner_mass_scale) * params.mass
+        density_ratio = mass / (params.mass * params.number_density * c.volume_um3)
+        cell = {"inner_fluid_particles": meta["inner_fluid_count"],
+                "membrane_vertices": meta["cells"].membrane.vertex_count,
+                "coupling_gamma_sim": meta["cells"].gamma, "cell_density_ratio": density_ratio,
+                "cell_stokes_number": 2.0 / 9.0 * density_ratio * params.mass * params.number_density
+                * (0.5 * d_r) ** 2 * shear_rate * units.time_s / params.eta}
     per_passage = lambda u: passage_um / u / dt_s if u > 1e-9 * max(u_req, 1e-30) else 0.0  # noqa: E731
     return {
         "Re": re, "Ma": ma,
@@ -153,8 +165,7 @@ def derived_numbers(scene, meta, flow=None) -> dict:
         "eta_sim": params.eta, "time_unit_s": units.time_s,
         **({"prerun_steps": int(flow["steps"]), "prerun_rounds": len(flow["rounds"]),
             "prerun_loaded": bool(flow["loaded"])} if flow is not None else {}),
-        **({"inner_fluid_particles": meta["inner_fluid_count"], "membrane_vertices": meta["cells"].membrane.vertex_count,
-            "coupling_gamma_sim": meta["cells"].gamma} if meta.get("cells") is not None else {}),
+        **cell,
     }
 
 
@@ -167,7 +178,8 @@ _START_TABLE = (("Ca", "Ca", "Ca_requested"), ("u_max [µm/s]", "u_max_um_s", "u
                 ("mu [µN/m]", "shear_modulus_uN_m", None), ("dt [s]", "dt_s", None),
                 ("body force [pN]", "body_force_pN", None), ("fluid particles", "fluid_particles", None),
                 ("wall particles", "wall_particles", None), ("inner fluid particles", "inner_fluid_particles", None),
-                ("coupling gamma [sim]", "coupling_gamma_sim", None))
+                ("coupling gamma [sim]", "coupling_gamma_sim", None),
+                ("cell density / fluid's", "cell_density_ratio", None), ("cell Stokes number", "cell_stokes_number", None))
 
 
 def format_derived(derived: dict) -> list[str]:
@@ -212,11 +224,12 @@ class _Stop:
             signal.signal(s, h)
 
 
-def velocity_stats(v: np.ndarray, step: int, params, units) -> dict:
+def velocity_stats(v: np.ndarray, mass: np.ndarray, step: int, params, units) -> dict:
     """The report's time, temperature and mean velocity of moving particles' velocities ``v`` [n, 3]
-    (float64, sim units): the run job's and each batched replica's (``sweep.batch_point``)."""
+    and masses ``mass`` [n] (float64, sim units): the run job's and each batched replica's
+    (``sweep.batch_point``). The temperature is ⟨m |v − ⟨v⟩|²⟩/3 (the flow's profile included)."""
     mean_v = v.mean(axis=0)
-    kinetic = params.mass * ((v - mean_v) ** 2).sum(axis=1).mean() / 3.0
+    kinetic = (mass * ((v - mean_v) ** 2).sum(axis=1)).mean() / 3.0
     return {"time_s": step * params.dt * units.time_s, "temperature_kT": kinetic / params.kT,
             **{f"mean_v{a}_um_s": mean_v[k] * units.velocity_m_s * 1e6 for k, a in enumerate("xyz")}}
 
@@ -226,7 +239,8 @@ def _stats_row(sim, units, params, cell_vertices=None) -> dict:
     cell's unwrapped vertices of this report (with a cell)."""
     types = sim.model.particle_type.numpy()
     moving = types != WALL
-    row = velocity_stats(sim.state.particle_v.numpy()[moving].astype(np.float64), sim.step_count, params, units)
+    row = velocity_stats(sim.state.particle_v.numpy()[moving].astype(np.float64),
+                         sim.model.particle_mass.numpy()[moving].astype(np.float64), sim.step_count, params, units)
     row["density_max_over_n"] = float(sim.state.particle_density.numpy()[moving].max() / params.number_density)
     if sim.walls is not None:
         w = sim.walls.report(sim)
@@ -806,4 +820,8 @@ def _resume_key(config: dict) -> dict:
     c = {k: v for k, v in config.items() if k not in ("source", "overrides")}
     c["run"] = {k: v for k, v in c.get("run", {}).items()
                 if k not in ("steps", "time_s", "rows", "verdict", "stall_timeout_s", "checkpoint_interval")}
+    cells = dict(c.get("cells", {}))
+    if cells.get("viscosity_ratio", 1.0) == 1.0:  # no cytosol contrast: its mass mode changes nothing
+        cells.pop("cytosol_mass", None)
+    c["cells"] = cells
     return c

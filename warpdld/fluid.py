@@ -58,13 +58,23 @@ REYNOLDS_TARGET = 0.25
 VISCOSITY_CALIBRATION = {("lucy", 9.0): 1.27}
 
 
+#: How the cytosol's C η is realised (docs/cells.md, "Viscosity contrast"): its pairs get the friction
+#: factor s = 1 + (C − 1)/b, and with "matched" (the default) its particles get s × the solvent's mass and
+#: moment of inertia as well (for s > 1), so that their friction rate, spin relaxation time and kinematic
+#: viscosity are the solvent's and dt is not cut; the cytosol's density is s × the solvent's, which moves
+#: nothing at Re < 0.3 but its own inertia (its Reynolds number becomes the solvent's, not 1/C of it).
+#: "solvent": the solvent's mass, dt / s (the explicit friction of s λ binds), 5.8 × the steps at C = 5.
+CYTOSOL_MASS_MODES = ("matched", "solvent")
+CYTOSOL_MASS = "matched"
 #: Slope b of the realised shear viscosity against a friction factor s applied to every pair:
 #: η(s)/η(1) = 1 + b (s − 1), less than 1 because part of η (kinetic, conservative) does not scale
-#: with the friction. Fitted through (1, 1) to five CPU quick reverse-Poiseuille runs of cytosol
-#: (``viscosity:inner_ratio``), each over the same box's plain-fluid viscosity (366.97 k_BT τ/µm³):
-#: s = 2, 2.245, 2.367, 5.98, 6.43 gave 1.745, 1.844, 1.966, 4.509, 4.600 (fit residuals within
-#: ±3.6 %, the quick box's scatter). Pairs of cytosol get s = 1 + (C − 1)/b (docs/cells.md).
-INNER_FRICTION_SLOPE = 0.684
+#: with the friction. Measured in session 11 (CPU quick reverse-Poiseuille boxes of cytosol,
+#: ``viscosity:inner_ratio``, the current design; docs/cells.md has the rows): over the plain fluid's
+#: mean η of six seeds (318.8 ± 9.6 k_BT τ/µm³, ±6 % seed to seed), the least-squares slope through
+#: (1, 1) is 0.769 for "matched" and 0.785 for "solvent" cytosol; with b = 0.78, C = 5 realises 5.00 and
+#: C = 2 2.10. The old 0.684 (fitted at the old design) gives 5.6 for C = 5 now. Pairs of cytosol get
+#: s = 1 + (C − 1)/b (docs/cells.md).
+INNER_FRICTION_SLOPE = 0.78
 
 
 #: Integrators of the pair friction + noise: "vv", velocity Verlet (DPD-VV, the friction force with the
@@ -102,8 +112,9 @@ class SDPDParams:
         viscosity_calibration: realised/nominal viscosity of the nominal A, B (``VISCOSITY_CALIBRATION``);
             the friction coefficients use η/κ and ζ/κ so that the realised viscosity is η.
         inner_viscosity_ratio: C = η_in/η (cytosol to solvent): pairs of two FLUID_INNER particles
-            have s A, s B and √s the noise, s = ``inner_friction_scale``; ``with_viscosity_ratio``
-            also divides dt by s.
+            have s A, s B and √s the noise, s = ``inner_friction_scale``.
+        cytosol_mass: ``CYTOSOL_MASS_MODES``: "matched", cytosol particles of ``inner_mass_scale`` × m
+            and × I; "solvent", of m and I, and ``with_viscosity_ratio`` divides dt by s.
         friction_scheme: "vv" or "midpoint" (``FRICTION_SCHEMES``); friction_iterations: Chebyshev steps
             of "midpoint".
     """
@@ -126,6 +137,7 @@ class SDPDParams:
     dt: float
     viscosity_calibration: float = 1.0
     inner_viscosity_ratio: float = 1.0
+    cytosol_mass: str = CYTOSOL_MASS
     friction_scheme: str = FRICTION_SCHEME
     friction_iterations: int = FRICTION_ITERATIONS
 
@@ -170,11 +182,36 @@ class SDPDParams:
         (b = ``INNER_FRICTION_SLOPE``; s = 1 for C = 1)."""
         return 1.0 + (self.inner_viscosity_ratio - 1.0) / INNER_FRICTION_SLOPE
 
-    def with_viscosity_ratio(self, ratio: float) -> "SDPDParams":
-        """The same fluid with cytosol of viscosity C η, and dt / s (for s > 1) so that the inner
-        pairs' friction Courant number stays that of the outer fluid."""
-        d = dataclasses.replace(self, inner_viscosity_ratio=float(ratio))
-        return dataclasses.replace(d, dt=self.dt / max(1.0, d.inner_friction_scale))
+    @property
+    def inner_mass_scale(self) -> float:
+        """Mass and moment of inertia of a cytosol particle over the solvent's: s for "matched" with
+        s > 1 (the cytosol pairs' friction rate is then the solvent's), else 1 (for C < 1 a lighter
+        cytosol would be faster than the sound limit allows, and its friction is below λ anyway)."""
+        return max(1.0, self.inner_friction_scale) if self.cytosol_mass == "matched" else 1.0
+
+    @property
+    def vertex_mass_scale(self) -> float:
+        """Mass of a membrane vertex over the solvent particle's: (1 + C)/2 for "matched" with C > 1, else
+        1. A vertex feels the coupling friction of both sides, C γ on the cytosol's, so its friction rate
+        grows as (1 + C)/2 (at C = 5 its explicit friction Courant number would be 3 × the validated
+        C = 1 one, and the cell blows up within 10 steps); this mass keeps it at the C = 1 value."""
+        return max(1.0, 0.5 * (1.0 + self.inner_viscosity_ratio)) if self.cytosol_mass == "matched" else 1.0
+
+    @property
+    def cytosol_friction_excess(self) -> float:
+        """What the cytosol's own pair friction rate exceeds the solvent's λ by [1/τ]: (s/mass scale − 1) λ,
+        0 for "matched" and for C ≤ 1."""
+        return max(0.0, max(1.0, self.inner_friction_scale) / self.inner_mass_scale - 1.0) * self.friction_rate
+
+    def with_viscosity_ratio(self, ratio: float, cytosol_mass: str | None = None) -> "SDPDParams":
+        """The same fluid with cytosol of viscosity C η (``cytosol_mass``: a ``CYTOSOL_MASS_MODES``
+        entry, default this one's); with "solvent" dt / s (for s > 1), so that the inner pairs'
+        friction Courant number stays that of the outer fluid."""
+        mode = self.cytosol_mass if cytosol_mass is None else cytosol_mass
+        if mode not in CYTOSOL_MASS_MODES:
+            raise InputError("cells.cytosol_mass", mode, f"one of {', '.join(CYTOSOL_MASS_MODES)}")
+        d = dataclasses.replace(self, inner_viscosity_ratio=float(ratio), cytosol_mass=mode)
+        return dataclasses.replace(d, dt=self.dt * d.inner_mass_scale / max(1.0, d.inner_friction_scale))
 
     def with_added_friction(self, extra_rate: float,
                             friction_courant: float = ADDED_FRICTION_COURANT) -> "SDPDParams":
@@ -373,8 +410,7 @@ class PairFrictionUpdate:
         self._res = [wp.zeros(n, dtype=wp.vec3, device=device) for _ in range(2)]
         self._dir = [wp.zeros(n, dtype=wp.vec3, device=device) for _ in range(2)]
         self._friction_of_dir = [wp.zeros(n, dtype=wp.vec3, device=device) for _ in range(2)]
-        self.spectrum_end = (0.5 * params.dt * spectrum_ratio * params.friction_rate
-                             * max(1.0, params.inner_friction_scale))
+        self.spectrum_end = 0.5 * params.dt * spectrum_ratio * (params.friction_rate + params.cytosol_friction_excess)
         self.inv_theta, self.steps = chebyshev_coefficients(self.spectrum_end, params.friction_iterations)
 
     def apply(self, sim):

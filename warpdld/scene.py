@@ -139,8 +139,11 @@ class Cells:
     ka: float = _f(60360.0, "k_BT/µm²", "global area constraint coefficient", gt=0)
     kd: float = _f(1207.0, "k_BT/µm²", "local area constraint coefficient", ge=0)
     kv: float = _f(60360.0, "k_BT/µm³", "global volume constraint coefficient", gt=0)
-    viscosity_ratio: float = _f(1.0, "", "C = η_in/η_out of cytosol to solvent (dt shrinks by about C)",
-                                ge=0.5, le=20)
+    viscosity_ratio: float = _f(1.0, "", "C = η_in/η_out of cytosol to solvent", ge=0.5, le=20)
+    cytosol_mass: str = _f("matched", "", "`matched`: cytosol particles s × as heavy as the solvent's, s "
+                           "their pairs' friction factor for C η (docs/cells.md), so C > 1 keeps the time step; "
+                           "`solvent`: the solvent's mass, dt shrinks by that factor",
+                           choices=("matched", "solvent"))
     membrane_viscosity_Pas_m: float = _f(0.0, "Pa·s·m", "membrane viscosity; 0 = none", ge=0)
 
 

@@ -57,10 +57,12 @@ def _replica_stats(sim, runs, step: int, x: np.ndarray) -> list[dict]:
     m = sim.model
     types, replica = m.particle_type.numpy(), m.particle_replica.numpy()
     v = sim.state.particle_v.numpy().astype(np.float64)
+    mass = m.particle_mass.numpy().astype(np.float64)
     rows = []
     for r, run in enumerate(runs):
         centre = x[r].mean(axis=0)
-        rows.append({**velocity_stats(v[(replica == r) & (types != WALL)], step, run.meta["params"], run.meta["units"]),
+        mine = (replica == r) & (types != WALL)
+        rows.append({**velocity_stats(v[mine], mass[mine], step, run.meta["params"], run.meta["units"]),
                      **{f"cell_{a}_um": centre[k] for k, a in enumerate("xyz")}})
     return rows
 

@@ -73,6 +73,7 @@ import warp as wp
 from ..builder import build
 from ..errors import InputError
 from ..io.paths import check_output_path
+from ..kernels.particle_types import FLUID_INNER
 from ..scene import scene_from_dict
 from ..simulation import Simulation
 from . import Row, check, register
@@ -83,14 +84,16 @@ SAMPLE_EVERY = 20
 
 
 @register("cell-in-fluid")
-def cell_in_fluid(device: str, quick: bool, steps: int = 0, **opts) -> list[Row]:
-    """A cell in a 12 µm box of fluid at the chooser's time step: membrane and fluid at k_BT, no fluid
-    relabelled, momentum kept, area and volume within 1 %. Options: ``steps`` (0: 1 000 quick, 20 000
-    full)."""
+def cell_in_fluid(device: str, quick: bool, steps: int = 0, viscosity_ratio: float = 1.0, cytosol_mass: str = "",
+                  **opts) -> list[Row]:
+    """A cell in a 12 µm box of fluid at the chooser's time step: membrane, solvent and cytosol at k_BT,
+    no fluid relabelled, momentum kept, area and volume within 1 %. Options: ``steps`` (0: 1 000 quick,
+    20 000 full), ``viscosity_ratio`` C and ``cytosol_mass`` ("": the default) as in ``[cells]``."""
     steps = int(steps) or (1000 if quick else 20000)
     if steps <= WARMUP_STEPS:
         raise InputError("--steps", steps, f"more than the {WARMUP_STEPS} warm-up steps")
-    scene = scene_from_dict({"geometry": {"kind": "box", "box_um": [BOX_UM] * 3}, "cells": {"count": 1},
+    c = {"count": 1, "viscosity_ratio": float(viscosity_ratio), **({"cytosol_mass": cytosol_mass} if cytosol_mass else {})}
+    scene = scene_from_dict({"geometry": {"kind": "box", "box_um": [BOX_UM] * 3}, "cells": c,
                              "run": {"steps": steps}, "source": "cell-in-fluid"})
     t0 = time.perf_counter()
     model, state, _, meta = build(scene, device)
@@ -99,7 +102,7 @@ def cell_in_fluid(device: str, quick: bool, steps: int = 0, **opts) -> list[Row]
     off = cells.vertex_offset
     mass = model.particle_mass.numpy().astype(np.float64)
     p0 = (mass[:, None] * state.particle_v.numpy()).sum(axis=0)
-    t_membrane, t_fluid, area_dev, volume_dev = [], [], 0.0, 0.0
+    t_membrane, t_fluid, t_cytosol, area_dev, volume_dev = [], [], [], 0.0, 0.0
     done = 0
     while done < steps:
         chunk = min(SAMPLE_EVERY, steps - done)
@@ -107,20 +110,26 @@ def cell_in_fluid(device: str, quick: bool, steps: int = 0, **opts) -> list[Row]
         done += chunk
         if done <= WARMUP_STEPS:
             continue
-        v = state.particle_v.numpy().astype(np.float64)
-        t_membrane.append(params.mass * (v[off:] ** 2).sum(axis=1).mean() / (3.0 * params.kT))
-        t_fluid.append(params.mass * (v[:off] ** 2).sum(axis=1).mean() / (3.0 * params.kT))
+        # the fluid is reordered in place (Simulation.reorder), its masses and types with it
+        v, mass = state.particle_v.numpy().astype(np.float64), model.particle_mass.numpy().astype(np.float64)
+        inner = model.particle_type.numpy()[:off] == FLUID_INNER
+        kinetic = mass * (v**2).sum(axis=1) / (3.0 * params.kT)
+        t_membrane.append(kinetic[off:].mean())
+        t_fluid.append(kinetic[:off][~inner].mean())
+        t_cytosol.append(kinetic[:off][inner].mean())
         r = cells.report(sim)
         area_dev, volume_dev = max(area_dev, r["area_deviation"]), max(volume_dev, r["volume_deviation"])
-    v = state.particle_v.numpy().astype(np.float64)
+    v, mass = state.particle_v.numpy().astype(np.float64), model.particle_mass.numpy().astype(np.float64)
     drift = float(np.abs((mass[:, None] * v).sum(axis=0) - p0).max())
-    thermal = math.sqrt(model.particle_count * params.mass * params.kT)
+    thermal = math.sqrt(mass.sum() * params.kT)
     carried = wp.clone(model.particle_type)
     cells.bounce.label_fluid(carried, model.particle_replica, state.particle_x)
     relabelled = int((carried.numpy() != model.particle_type.numpy()).sum())
     counters = cells.bounce.counters.numpy()
     info = dict(quick=quick, steps=steps, particles=model.particle_count, membrane_vertices=cells.membrane.vertex_count,
                 inner_fluid=meta["inner_fluid_count"], coupling_gamma=cells.gamma, dt=params.dt,
+                viscosity_ratio=params.inner_viscosity_ratio, cytosol_mass=params.cytosol_mass,
+                inner_mass_scale=params.inner_mass_scale,
                 bounces=int(counters[0]), bounce_fallbacks=int(counters[1]), samples=len(t_membrane),
                 seconds=round(time.perf_counter() - t0, 1))
     sem = lambda s: float(np.std(s) / math.sqrt(len(s)))  # noqa: E731  (naive: samples are correlated)
@@ -129,6 +138,8 @@ def cell_in_fluid(device: str, quick: bool, steps: int = 0, **opts) -> list[Row]
               standard_error_naive=sem(t_membrane), **info),
         check("cell-in-fluid", "fluid_temperature_kT", np.mean(t_fluid), 1.0, "k_BT", 0.01,
               standard_error_naive=sem(t_fluid), **info),
+        check("cell-in-fluid", "cytosol_temperature_kT", np.mean(t_cytosol), 1.0, "k_BT", 0.03,
+              standard_error_naive=sem(t_cytosol), **info),
         check("cell-in-fluid", "relabelled_fluid", relabelled, 0.0, "particles", 0.0, **info),
         check("cell-in-fluid", "momentum_drift", drift / thermal, 0.0, "", 1e-4, **info),
         check("cell-in-fluid", "area_deviation_max", area_dev, 0.0, "", 0.01, **info),

@@ -15,8 +15,9 @@ import math
 import numpy as np
 import warp as wp
 
+from warpdld.cells import weigh_cytosol
 from warpdld.errors import InputError
-from warpdld.fluid import PairFrictionUpdate, choose_parameters, make_params, periodic_pairs
+from warpdld.fluid import CYTOSOL_MASS_MODES, PairFrictionUpdate, choose_parameters, make_params, periodic_pairs
 from warpdld.kernels.particle_types import FLUID_INNER
 from warpdld.kernels.sdpd_forces import sdpd_kernels
 from warpdld.kernels.sdpd_smoothing import KERNEL_KINDS
@@ -89,6 +90,7 @@ def _sim(cells, params, device, seed, velocity=None, periodic=(True, True, True)
     model, state = make_fluid_box(L, params, device=device, seed=seed, velocity=velocity, periodic=periodic)
     if inner:
         model.particle_type.fill_(int(FLUID_INNER))
+        weigh_cytosol(model, state, np.ones(model.particle_count, bool), params.inner_mass_scale)
     return make_simulation(model, state, params, device=device, seed=seed + 1000), np.array(L)
 
 
@@ -175,12 +177,14 @@ PEAK_SHEAR_RATE = 0.693362
 def _reverse_poiseuille(device: str, quick: bool, u_max: float = 0.0, relax_tau: float = 0.0,
                         width_cells: int = 0, inner_ratio: float = 0.0, friction_courant: float = 0.0,
                         friction_scheme: str = "", friction_iterations: int = 0, sample_tau: float = 0.0,
-                        reynolds_target: float = 0.0, mach_target: float = 0.0, seed: int = 21):
+                        reynolds_target: float = 0.0, mach_target: float = 0.0, seed: int = 21,
+                        cytosol_mass: str = ""):
     """Reverse Poiseuille flow (force +f for y < Ly/2, −f above), started from rest and sheared for
     ``STEADY_SHEAR_TAU`` (≥ 6 slowest-mode times τ₁ = ρ/(η k₁²), profile error e^−6 ~ 0.2 %) before
     sampling. Returns the η of the parabola fit, the spin-vs-vorticity fit, the profiles, and the run's
-    parameters. ``inner_ratio`` C > 0: every particle is cytosol (FLUID_INNER) of viscosity C η, with
-    the time step divided by C as a cell scene does; the expected η is then C η.
+    parameters. ``inner_ratio`` C > 0: every particle is cytosol (FLUID_INNER) of viscosity C η, its
+    mass and time step as a cell scene has them (``cytosol_mass``, "" the default
+    ``fluid.CYTOSOL_MASS``); the expected η is then C η.
 
     Spin: mean ω_z against ½(∇×v)_z = −½ ∂u/∂y of the *measured* profile, over the two high-shear
     bands (|y − reversal| ≤ Ly/8, where |½∇×v| ≥ ½ its maximum), in integral form: Σ ω_z dy over the
@@ -190,7 +194,7 @@ def _reverse_poiseuille(device: str, quick: bool, u_max: float = 0.0, relax_tau:
     ½∇×v over the same bins is reported as well (noisier). ``friction_*``: as in ``temperature``."""
     params = _params(friction_courant, friction_scheme, friction_iterations, reynolds_target, mach_target)
     if inner_ratio:
-        params = params.with_viscosity_ratio(inner_ratio)
+        params = params.with_viscosity_ratio(inner_ratio, cytosol_mass or None)
     eta = params.eta * (inner_ratio or 1.0)
     cells, bins = ((6, 16, 6), 16) if quick else ((12, 48, 12), 48)
     if width_cells:
@@ -206,7 +210,8 @@ def _reverse_poiseuille(device: str, quick: bool, u_max: float = 0.0, relax_tau:
 
     sim, _ = _sim(cells, params, device, seed=seed, inner=bool(inner_ratio))
     sim.model.set_body_force((f, 0.0, 0.0), flip=True)
-    tau = params.mass * n / (eta * (2.0 * math.pi / L[1]) ** 2)  # slowest mode
+    rho = params.mass * (params.inner_mass_scale if inner_ratio else 1.0) * n
+    tau = rho / (eta * (2.0 * math.pi / L[1]) ** 2)  # slowest mode
     # the lattice start must first become amorphous (its global Q6 bond order falls from 0.24 to 0.02
     # by 2 τ; a lattice-memory fluid shears in layers, with a lower viscosity), then age to the steady
     # sheared state the calibration refers to
@@ -252,7 +257,9 @@ def _reverse_poiseuille(device: str, quick: bool, u_max: float = 0.0, relax_tau:
     info = dict(particles=sim.model.particle_count, box_um=L.tolist(), body_force=f, u_max=kappa * half**2 / 4,
                 steps=relax + samples * every, dt=params.dt, friction_rate_dt=params.friction_rate * params.dt,
                 friction_scheme=params.friction_scheme, friction_iterations=params.friction_iterations, bins=bins, seed=sim.seed, start="rest",
-                relax_over_slowest_mode_time=relax * params.dt / tau, inner_viscosity_ratio=inner_ratio or 1.0)
+                relax_over_slowest_mode_time=relax * params.dt / tau, inner_viscosity_ratio=inner_ratio or 1.0,
+                cytosol_mass=params.cytosol_mass, inner_friction_scale=params.inner_friction_scale,
+                inner_mass_scale=params.inner_mass_scale if inner_ratio else 1.0)
     spin_info = dict(info, high_shear_bins=int(high.sum()), spin_ratio_binwise_fit=spin_ratio_binwise,
                      bin_ratios_high_shear=(w[high] / half_vorticity[high]).round(4).tolist())
     info["eta_stderr"] = f * n / (2.0 * kappa) * _block_stderr(kappas, blocks=5) / kappa
@@ -264,7 +271,7 @@ def _reverse_poiseuille(device: str, quick: bool, u_max: float = 0.0, relax_tau:
 def viscosity(device: str, quick: bool, u_max: float = 0.0, relax_tau: float = 0.0, width_cells: int = 0,
               inner_ratio: float = 0.0, friction_courant: float = 0.0, friction_scheme: str = "",
               friction_iterations: int = 0, sample_tau: float = 0.0, reynolds_target: float = 0.0,
-              mach_target: float = 0.0, seed: int = 21, **opts) -> list[Row]:
+              mach_target: float = 0.0, seed: int = 21, cytosol_mass: str = "", **opts) -> list[Row]:
     """η fitted to the reverse-Poiseuille profile, against the input η. Options: ``u_max`` [µm/τ] of the
     profile (default: ``PEAK_SHEAR_RATE`` × L_y/8, 2.0 full, 0.66 quick), ``relax_tau`` [τ] the least
     time sheared before sampling (default ``STEADY_SHEAR_TAU``; at least 6 slowest-mode times),
@@ -275,7 +282,10 @@ def viscosity(device: str, quick: bool, u_max: float = 0.0, relax_tau: float = 0
     ``temperature``; ``sample_tau`` [τ]: the sampling window (0: 0.3 quick, 1 full); the row's
     ``eta_stderr`` is the block error of the per-snapshot parabola fits; ``reynolds_target``,
     ``mach_target``: another design of ``choose_parameters`` (0: the defaults); ``seed``: of the lattice
-    jitter (the noise's is seed + 1000)."""
+    jitter (the noise's is seed + 1000); ``cytosol_mass`` with ``inner_ratio``: a
+    ``fluid.CYTOSOL_MASS_MODES`` entry ("": the default)."""
+    if cytosol_mass and cytosol_mass not in CYTOSOL_MASS_MODES:
+        raise InputError("--cytosol-mass", cytosol_mass, f"one of {', '.join(CYTOSOL_MASS_MODES)}")
     if not u_max >= 0.0:
         raise InputError("--u-max", u_max, "a speed >= 0 µm/τ (0: the default)")
     if not relax_tau >= 0.0:
@@ -288,7 +298,8 @@ def viscosity(device: str, quick: bool, u_max: float = 0.0, relax_tau: float = 0
         raise InputError("--sample-tau", sample_tau, "a time >= 0 τ (0: the default)")
     fric = (float(friction_courant), str(friction_scheme), int(friction_iterations), float(sample_tau),
             float(reynolds_target), float(mach_target), int(seed))
-    r = _reverse_poiseuille(device, quick, float(u_max), float(relax_tau), int(width_cells), float(inner_ratio), *fric)
+    r = _reverse_poiseuille(device, quick, float(u_max), float(relax_tau), int(width_cells), float(inner_ratio), *fric,
+                            cytosol_mass=str(cytosol_mass))
     if inner_ratio:
         plain = _reverse_poiseuille(device, quick, float(u_max), float(relax_tau), int(width_cells), 0.0, *fric)
         return [check("viscosity", "viscosity_contrast", r["eta"] / plain["eta"], float(inner_ratio), "",
