@@ -29,11 +29,13 @@ def test_cache_key_follows_the_flow_not_the_cell_or_the_seed():
     assert key_of(flow={"capillary_number": 0.01}) == k
     assert key_of(run={"seed": 9}) == k
     assert key_of(cells={"shear_modulus_uN_m": 9.0, "orientation_deg": [30.0, 0.0]}) == k
+    # and over the contrast C: the flow-only run has no cytosol, and its "matched" mass keeps dt
+    assert key_of(cells={"viscosity_ratio": 5.0}) == k
     # the geometry, the row shift, the fluid, the drive and the pre-run length shape it
     for changed in ({"geometry": {"row_shift_um": 3.6}}, {"geometry": {"height_um": 12.0}},
                     {"fluid": {"viscosity_Pas": 1.2e-3}}, {"flow": {"target_umax_um_s": 800.0}},
                     {"flow": {"zero_lateral_flux": False}}, {"flow": {"prerun_steps": 100}},
-                    {"cells": {"viscosity_ratio": 5.0}}):  # the contrast divides dt
+                    {"cells": {"viscosity_ratio": 5.0, "cytosol_mass": "solvent"}}):  # this contrast divides dt
         assert key_of(**changed) != k, changed
 
 

@@ -18,8 +18,9 @@ device, same scene):
 
 What must be shared (one set of launches): the fluid's SDPD parameters other than d0 (η, c, dt, the
 cutoff: the same fluid and flow target), the box and post geometry other than Δλ, the mesh, and the
-r-RESPA substep count. Scenes that differ in the viscosity contrast C differ in dt and go into
-separate batches. If the replicas' own substep counts differ (stiffer cells at low Ca need more),
+r-RESPA substep count. Scenes that differ in the viscosity contrast C go into separate batches: the
+cytosol pairs' friction factor is one coefficient of the force pass (with ``cells.cytosol_mass =
+"solvent"`` C also sets dt). If the replicas' own substep counts differ (stiffer cells at low Ca need more),
 the batch uses the largest for all: the same method at a finer inner step, and the one case where a
 replica is not bitwise its run alone (``Batch.bitwise_alone`` says which).
 """
@@ -83,7 +84,7 @@ def _check_batchable(runs: list[ReplicaRun]):
             raise InputError("cells.count", s.cells.count, "1 in a batch (one cell per replica)")
         if r.model.replica_count != 1:
             raise InputError("batch", r.model.replica_count, "scenes of one replica each")
-    _same("cells.viscosity_ratio", [r.scene.cells.viscosity_ratio for r in runs], "C sets dt")
+    _same("cells.viscosity_ratio", [r.scene.cells.viscosity_ratio for r in runs], "C sets the cytosol's pair friction")
     _same("fluid", [dataclasses.replace(r.meta["params"], density_ref=p0.density_ref) for r in runs],
           "one fluid and time step; only the calibrated d0 may differ")
     geo = lambda r: dataclasses.replace(r.meta["geometry"], row_shift_um=0.0)  # noqa: E731

@@ -38,6 +38,7 @@ import os
 import numpy as np
 
 from .disk_cache import cache_root
+from .fluid import CYTOSOL_MASS
 
 #: Seed of the pre-run's fluid block, velocities and noise (the cache is independent of run.seed).
 PRERUN_SEED = 7001
@@ -60,8 +61,9 @@ def default_cache_dir() -> str:
 
 
 def flow_only_scene(scene):
-    """The scene at the pre-run's seed (build it with ``cells=False``: the cell's viscosity contrast
-    still sets dt, so the pre-run steps like the cell run)."""
+    """The scene at the pre-run's seed (build it with ``cells=False``: the cell still sets dt, through its
+    coupling's friction and, with ``cells.cytosol_mass = "solvent"``, its contrast, so the pre-run steps
+    like the cell run)."""
     return dataclasses.replace(scene, run=dataclasses.replace(scene.run, seed=PRERUN_SEED))
 
 
@@ -81,6 +83,9 @@ def cache_key(scene, params, report: dict) -> tuple[str, dict]:
     from .walls import WallSettings
 
     f = scene.flow
+    # the flow-only run has no cytosol: the contrast enters only through dt, which stays in the key, so
+    # the points of one Δλ share the pre-run across C (with the "matched" cytosol mass dt does not depend on C)
+    params = dataclasses.replace(params, inner_viscosity_ratio=1.0, cytosol_mass=CYTOSOL_MASS)
     data = {"format": STATE_FORMAT, "geometry": _plain(scene.geometry), "fluid": _plain(scene.fluid),
             "drive": {"drive": f.drive, "body_force_pN": f.body_force_pN, "target_umax_um_s": f.target_umax_um_s,
                       "zero_lateral_flux": f.zero_lateral_flux},
