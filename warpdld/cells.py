@@ -32,7 +32,9 @@ Membrane vertices are never wrapped one by one (the mesh forces and the bounce n
 contiguous); the Verlet list and the cell reordering see a wrapped copy (``Simulation``), and the
 reordering leaves the membrane tail in place. Fluid inside a cell is FLUID_INNER (labelled by winding
 number when the scene is built), outside FLUID_OUTER; bounce-back keeps them apart. Vertex mass is
-the fluid particle mass (Fedosov et al. 2010).
+the fluid particle mass (Fedosov et al. 2010) at C ≤ 1; with a contrast C > 1 and the default
+"matched" cytosol mass the cytosol weighs s m and the vertices (1 + C)/2 m (``weigh_cytosol``,
+``SDPDParams.vertex_mass_scale``; docs/cells.md).
 """
 from __future__ import annotations
 
