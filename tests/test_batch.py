@@ -90,6 +90,27 @@ def test_each_replica_is_bitwise_its_run_alone(alone, flows):
         assert np.array_equal(getattr(alone[1].state, name).numpy(), getattr(batch.sim.state, name).numpy()[idx])
 
 
+def test_a_contrast_batch_keeps_each_replicas_masses_and_is_bitwise_alone(flows):
+    """C = 5 with the "matched" cytosol mass: the replicas' heavier cytosol and vertices are gathered with
+    them, so each replica still steps as its run alone (and shares the C = 1 points' pre-run)."""
+    points = [(0.05, 1.0, 3, "cells.viscosity_ratio=5"), (0.4, 2.0, 4, "cells.viscosity_ratio=5")]
+    runs = [build_replica(scene(*p), DEVICE, flows, log=lambda m: None) for p in points]
+    alone = [Simulation(r.model, r.state, r.meta["params"], device=DEVICE, seed=r.scene.run.seed,
+                        cells=r.meta["cells"], walls=r.walls) for r in runs]
+    masses = [sim.model.particle_mass.numpy().copy() for sim in alone]
+    assert all(m.max() > 2.0 * m.min() for m in masses)  # cytosol s m, vertices 3 m, solvent m
+    batch = Batch([build_replica(scene(*p), DEVICE, flows, log=lambda m: None) for p in points], DEVICE)
+    for sim in alone:
+        sim.run(40)
+    batch.sim.run(40)
+    for r, sim in enumerate(alone):
+        idx = batch.replica_particles(r)
+        for mine, theirs, names in ((sim.model, batch.sim.model, ("particle_mass", "particle_inertia", "particle_type")),
+                                    (sim.state, batch.sim.state, ("particle_x", "particle_v"))):
+            for name in names:
+                assert np.array_equal(getattr(mine, name).numpy(), getattr(theirs, name).numpy()[idx]), (r, name)
+
+
 def test_scenes_that_cannot_share_launches_are_refused(flows):
     a = build_replica(scene(0.05, 1.0, 3), "cpu", flows, log=lambda m: None)
     contrast = dataclasses.replace(a, scene=dataclasses.replace(
