@@ -141,3 +141,12 @@ def test_resume_key_drops_the_cytosol_mass_only_without_a_contrast():
     old5 = {"cells": {"count": 1, "viscosity_ratio": 5.0}, "run": {}}
     new5 = {"cells": {"count": 1, "viscosity_ratio": 5.0, "cytosol_mass": "matched"}, "run": {}}
     assert _resume_key(old5) != _resume_key(new5)
+
+
+@pytest.mark.parametrize("options, key", [({"cytosol_mass": "heavy"}, "--cytosol-mass"),
+                                          ({"viscosity_ratio": 50.0}, "--viscosity-ratio")])
+def test_cell_in_fluid_refuses_bad_contrast_options_before_any_work(options, key):
+    from warpdld.validate.cells import cell_in_fluid
+
+    with pytest.raises(InputError, match=key):
+        cell_in_fluid("cpu", True, **options)
