@@ -1,4 +1,4 @@
-"""The cytosol's viscosity contrast with "matched" mass (``fluid.CYTOSOL_MASS_MODES``): its pairs' friction
+"""The cytosol's viscosity contrast with "matched" mass (``scene.CYTOSOL_MASS_MODES``): its pairs' friction
 factor s and its particles' mass s m give the solvent's friction spectrum and time step; the membrane
 vertices' mass (1 + C)/2 m keeps their coupling friction rate; the reports weigh every particle."""
 

@@ -366,15 +366,16 @@ def cytosol_side_factor(fluid_params) -> float:
 
 def scene_coupling_friction_rate(scene, fluid_params, coupling: CouplingSettings = CouplingSettings()) -> float:
     """μ_c [1/τ] that the scene's cell adds to the friction rate of the fluid next to its membrane
-    (× ``cytosol_side_factor`` on the cytosol side): the number ``CellsInFluid.coupling_friction_rate``
-    holds, known before the cell is built, so that the builder can choose dt for the sum of the two rates."""
+    (× ``cytosol_side_factor`` on the cytosol side; ``fluid_params`` with the cell's contrast, as
+    ``builder.step_parameters`` passes them): the number ``CellsInFluid.coupling_friction_rate`` holds,
+    known before the cell is built, so that the builder can choose dt for the sum of the two rates."""
     c = scene.cells
     cutoff = coupling.cutoff_um or fluid_params.cutoff
     vertex_area = c.area_um2 / load_cell_mesh(c.mesh).vertex_count
     gamma = coupling.friction_scale * friction_for_no_slip(
         fluid_params.eta, vertex_area, fluid_params.number_density, cutoff, coupling.exponent)
-    side = cytosol_side_factor(fluid_params.with_viscosity_ratio(c.viscosity_ratio, c.cytosol_mass))
-    return side * coupling_friction_rate(gamma, vertex_area, fluid_params.mass, cutoff, coupling.exponent)
+    return cytosol_side_factor(fluid_params) * coupling_friction_rate(gamma, vertex_area, fluid_params.mass, cutoff,
+                                                                      coupling.exponent)
 
 
 def cell_parameters(scene, meta) -> MembraneParameters:

@@ -134,7 +134,7 @@ def derived_numbers(scene, meta, flow=None) -> dict:
     scene_mu = c.shear_modulus_uN_m * 1e-6
     cell = {}
     if meta.get("cells") is not None:
-        # the cell's inertia: its mass (vertices and cytosol, ``fluid.CYTOSOL_MASS_MODES``) over the fluid it
+        # the cell's inertia: its mass (vertices and cytosol, ``scene.CYTOSOL_MASS_MODES``) over the fluid it
         # displaces, and its Stokes number St = τ_p γ̇, τ_p = (2/9) ρ_cell (D_r/2)²/η of a sphere
         mass = (meta["cells"].membrane.vertex_count * params.vertex_mass_scale
                 + meta["inner_fluid_count"] * params.inner_mass_scale) * params.mass

@@ -19,6 +19,7 @@ import warp as wp
 from warpdld.errors import InputError
 from warpdld.kernels.sdpd_forces import SDPDCoefficients
 from warpdld.kernels.sdpd_smoothing import KERNEL_KINDS, smoothing_f_integral
+from warpdld.scene import CYTOSOL_MASS_MODES
 from warpdld.units import K_B, UnitSystem
 
 #: friction_rate · dt of the default time step (DPD-VV). Measured on quick CPU boxes (docs/fluid.md,
@@ -64,8 +65,7 @@ VISCOSITY_CALIBRATION = {("lucy", 9.0): 1.27}
 #: viscosity are the solvent's and dt is not cut; the cytosol's density is s × the solvent's, which moves
 #: nothing at Re < 0.3 but its own inertia (its Reynolds number becomes the solvent's, not 1/C of it).
 #: "solvent": the solvent's mass, dt / s (the explicit friction of s λ binds), 5.8 × the steps at C = 5.
-CYTOSOL_MASS_MODES = ("matched", "solvent")
-CYTOSOL_MASS = "matched"
+CYTOSOL_MASS = CYTOSOL_MASS_MODES[0]
 #: Slope b of the realised shear viscosity against a friction factor s applied to every pair:
 #: η(s)/η(1) = 1 + b (s − 1), less than 1 because part of η (kinetic, conservative) does not scale
 #: with the friction. Measured in session 11 (CPU quick reverse-Poiseuille boxes of cytosol,

@@ -49,6 +49,8 @@ def _circle_distance(dx: float, dy: float, diameter: float) -> float:
 #: from the post axis, given the post diameter D (negative inside). A new shape registers its function
 #: here (used for placement checks) and its wall geometry in the walls module.
 POST_SHAPES: dict[str, Callable[[float, float, float], float]] = {"circle": _circle_distance}
+#: ``cells.cytosol_mass``, the first the default (``warpdld.fluid.CYTOSOL_MASS``; docs/cells.md).
+CYTOSOL_MASS_MODES = ("matched", "solvent")
 
 
 #: Largest step count, interval or step number: the step counter on the device is an int32
@@ -140,10 +142,10 @@ class Cells:
     kd: float = _f(1207.0, "k_BT/µm²", "local area constraint coefficient", ge=0)
     kv: float = _f(60360.0, "k_BT/µm³", "global volume constraint coefficient", gt=0)
     viscosity_ratio: float = _f(1.0, "", "C = η_in/η_out of cytosol to solvent", ge=0.5, le=20)
-    cytosol_mass: str = _f("matched", "", "`matched`: cytosol particles s × as heavy as the solvent's, s "
+    cytosol_mass: str = _f(CYTOSOL_MASS_MODES[0], "", "`matched`: cytosol particles s × as heavy as the solvent's, s "
                            "their pairs' friction factor for C η (docs/cells.md), so C > 1 keeps the time step; "
                            "`solvent`: the solvent's mass, dt shrinks by that factor",
-                           choices=("matched", "solvent"))
+                           choices=CYTOSOL_MASS_MODES)
     membrane_viscosity_Pas_m: float = _f(0.0, "Pa·s·m", "membrane viscosity; 0 = none", ge=0)
 
 

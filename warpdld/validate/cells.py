@@ -72,7 +72,6 @@ import warp as wp
 
 from ..builder import build
 from ..errors import InputError
-from ..fluid import CYTOSOL_MASS_MODES
 from ..io.paths import check_output_path
 from ..kernels.particle_types import FLUID_INNER
 from ..scene import scene_from_dict
@@ -93,13 +92,15 @@ def cell_in_fluid(device: str, quick: bool, steps: int = 0, viscosity_ratio: flo
     steps = int(steps) or (1000 if quick else 20000)
     if steps <= WARMUP_STEPS:
         raise InputError("--steps", steps, f"more than the {WARMUP_STEPS} warm-up steps")
-    if cytosol_mass and cytosol_mass not in CYTOSOL_MASS_MODES:
-        raise InputError("--cytosol-mass", cytosol_mass, f"one of {', '.join(CYTOSOL_MASS_MODES)}")
-    if not 0.5 <= viscosity_ratio <= 20.0:
-        raise InputError("--viscosity-ratio", viscosity_ratio, "a viscosity contrast C from 0.5 to 20")
     c = {"count": 1, "viscosity_ratio": float(viscosity_ratio), **({"cytosol_mass": cytosol_mass} if cytosol_mass else {})}
-    scene = scene_from_dict({"geometry": {"kind": "box", "box_um": [BOX_UM] * 3}, "cells": c,
-                             "run": {"steps": steps}, "source": "cell-in-fluid"})
+    try:
+        scene = scene_from_dict({"geometry": {"kind": "box", "box_um": [BOX_UM] * 3}, "cells": c,
+                                 "run": {"steps": steps}, "source": "cell-in-fluid"})
+    except InputError as e:  # the [cells] rules, named by this case's options
+        option = {"cells.viscosity_ratio": "--viscosity-ratio", "cells.cytosol_mass": "--cytosol-mass"}.get(e.key)
+        if option is None:
+            raise
+        raise InputError(option, e.value, e.allowed) from None
     t0 = time.perf_counter()
     model, state, _, meta = build(scene, device)
     cells, params = meta["cells"], meta["params"]

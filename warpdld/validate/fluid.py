@@ -17,12 +17,13 @@ import warp as wp
 
 from warpdld.cells import weigh_cytosol
 from warpdld.errors import InputError
-from warpdld.fluid import CYTOSOL_MASS_MODES, PairFrictionUpdate, choose_parameters, make_params, periodic_pairs
+from warpdld.fluid import PairFrictionUpdate, choose_parameters, make_params, periodic_pairs
 from warpdld.kernels.particle_types import FLUID_INNER
 from warpdld.kernels.sdpd_forces import sdpd_kernels
 from warpdld.kernels.sdpd_smoothing import KERNEL_KINDS
 from warpdld.kernels.sdpd_smoothing import smoothing_f_host
 from warpdld.model import fluid_box_positions, lattice_lengths, make_fluid_box, make_model, make_state
+from warpdld.scene import CYTOSOL_MASS_MODES
 from warpdld.simulation import Simulation
 
 from . import Row, check, register
@@ -283,7 +284,7 @@ def viscosity(device: str, quick: bool, u_max: float = 0.0, relax_tau: float = 0
     ``eta_stderr`` is the block error of the per-snapshot parabola fits; ``reynolds_target``,
     ``mach_target``: another design of ``choose_parameters`` (0: the defaults); ``seed``: of the lattice
     jitter (the noise's is seed + 1000); ``cytosol_mass`` with ``inner_ratio``: a
-    ``fluid.CYTOSOL_MASS_MODES`` entry ("": the default)."""
+    ``scene.CYTOSOL_MASS_MODES`` entry ("": the default)."""
     if cytosol_mass and cytosol_mass not in CYTOSOL_MASS_MODES:
         raise InputError("--cytosol-mass", cytosol_mass, f"one of {', '.join(CYTOSOL_MASS_MODES)}")
     if not u_max >= 0.0:
