@@ -15,10 +15,12 @@ Español–Revenga SDPD: A = 5η/3 − ζ, B = 5(ζ + η/3), no torques. ξ are 
 ``pair_random`` keyed on particle ids, σ_ij = +1 if id_i < id_j else −1: F_ji = −F_ij exactly, and
 r_ij × F_ij + N_ij + N_ji = 0 pair by pair, so one pass conserves linear and angular momentum.
 
-Viscosity contrast C: a pair of two FLUID_INNER particles has s A, s B and √s the noise amplitudes
-(s = ``inner_scale``, the friction factor that realises C η: ``SDPDParams.inner_friction_scale``); a
-cytosol particle's coupling to the membrane has C γ and √C (``inner_coupling_scale``). The density pass marks inner particles by a negative 1/d in their pressure
-terms, so the force pass tells them apart from the one 8-byte load it makes anyway.
+Viscosity contrast C, per replica: a pair of two FLUID_INNER particles has s A, s B and √s the noise
+amplitudes (s, the friction factor that realises C η: ``SDPDParams.inner_friction_scale``); a cytosol
+particle's coupling to the membrane has C γ and √C. ``replica_contrast[r]`` = (s, √s, C, √C) of replica
+r (``contrast_row``; a pair never crosses replicas, so i's replica decides), read once per thread. The
+density pass marks inner particles by a negative 1/d in their pressure terms, so the force pass tells
+them apart from the one 8-byte load it makes anyway.
 
 Thread i writes only f[i] and torque[i] (pairs are stored from both sides; no atomics).
 Walls (v = 0, ω = 0, d = d0) enter as ordinary neighbours; they get no list, so their f is 0.
@@ -38,6 +40,7 @@ fluid–membrane) forces, torque 0, and the friction + noise force and torque of
 go to ``f_fric``, ``torque_fric`` for the pair-friction update of ``sdpd_friction``.
 """
 import functools
+import math
 
 import warp as wp
 
@@ -61,22 +64,28 @@ class SDPDCoefficients:
     noise_a: float  # √(2 k_BT A / dt)
     noise_ab: float  # √(2 k_BT (A+B) / dt)
     seed: wp.uint32
-    inner_scale: float  # s: friction factor of inner–inner pairs (realises C = η_in/η_out)
-    inner_noise_scale: float  # √s
-    inner_coupling_scale: float  # C: the cytosol's coupling to the membrane (purely dissipative)
-    inner_coupling_noise_scale: float  # √C
+
+
+def contrast_row(params) -> tuple[float, float, float, float]:
+    """(s, √s, C, √C) of a fluid with contrast C = ``params.inner_viscosity_ratio``: one row of the
+    ``replica_contrast`` array (vec4 [replicas]) the force pass and the split friction read; s
+    (``SDPDParams.inner_friction_scale``) scales inner–inner pair friction, C the cytosol's coupling to
+    the membrane (purely dissipative)."""
+    s, c = params.inner_friction_scale, params.inner_viscosity_ratio
+    return (s, math.sqrt(s), c, math.sqrt(c))
 
 
 @wp.func
 def fluid_membrane_force(key: wp.uint32, id_i: int, id_j: int, rij: wp.vec3, vij: wp.vec3, cytosol: bool,
-                         coeff: SDPDCoefficients, coupling: CouplingCoefficients) -> wp.vec3:
+                         contrast: wp.vec4, coupling: CouplingCoefficients) -> wp.vec3:
     """Coupling force [k_BT/µm] on i of a fluid–membrane pair (either side); ``cytosol``: the fluid
-    particle is cytosol, whose side of the membrane has the inner viscosity (C γ, √C noise)."""
+    particle is cytosol, whose side of the membrane has the inner viscosity (C γ, √C noise; ``contrast``
+    is the replica's ``contrast_row``)."""
     friction = float(1.0)
     noise = float(1.0)
     if cytosol:
-        friction = coeff.inner_coupling_scale
-        noise = coeff.inner_coupling_noise_scale
+        friction = contrast[2]
+        noise = contrast[3]
     return coupling_force(rij, vij, signed_pair_normals(key, id_i, id_j), coupling, friction, noise)
 
 
@@ -89,8 +98,8 @@ def _pair_sum(has_membrane: bool, has_contrast: bool, split_friction: bool):
     @wp.func
     def pair_sum(i: int, x: wp.array(dtype=wp.vec3), v: wp.array(dtype=wp.vec3), omega: wp.array(dtype=wp.vec3),
                  particle_id: wp.array(dtype=wp.int32), pressure_terms: wp.array(dtype=wp.vec2), box: Box,
-                 coeff: SDPDCoefficients, membrane_first: int, coupling: CouplingCoefficients, key: wp.uint32,
-                 index: wp.array2d(dtype=wp.int32), count: wp.array(dtype=wp.int32)):
+                 coeff: SDPDCoefficients, contrast: wp.vec4, membrane_first: int, coupling: CouplingCoefficients,
+                 key: wp.uint32, index: wp.array2d(dtype=wp.int32), count: wp.array(dtype=wp.int32)):
         xi = x[i]
         vi = v[i]
         id_i = particle_id[i]
@@ -107,7 +116,7 @@ def _pair_sum(has_membrane: bool, has_contrast: bool, split_friction: bool):
             rij = box_displacement(xi - x[j], box)
             if wp.static(has_membrane):
                 if j >= membrane_first:
-                    fi += fluid_membrane_force(key, id_i, particle_id[j], rij, vi - v[j], inner_i, coeff, coupling)
+                    fi += fluid_membrane_force(key, id_i, particle_id[j], rij, vi - v[j], inner_i, contrast, coupling)
                     continue
             r2 = wp.length_sq(rij)
             if r2 >= h2:
@@ -123,8 +132,8 @@ def _pair_sum(has_membrane: bool, has_contrast: bool, split_friction: bool):
             noise = float(1.0)
             if wp.static(has_contrast):
                 if inner_i and ptj[1] < 0.0:
-                    friction = coeff.inner_scale
-                    noise = coeff.inner_noise_scale
+                    friction = contrast[0]
+                    noise = contrast[1]
             f_diss = -(friction * coeff.friction_a * w) * u - (friction * coeff.friction_b * w * wp.dot(e, vij)) * e
             xi_ij = signed_pair_normals(key, id_i, particle_id[j])
             f_rand = (noise * wp.sqrt(w)) * (coeff.noise_a * xi_ij + ((coeff.noise_ab - coeff.noise_a) * wp.dot(e, xi_ij)) * e)
@@ -142,7 +151,7 @@ def _pair_sum(has_membrane: bool, has_contrast: bool, split_friction: bool):
 @wp.func
 def membrane_vertex_sum(i: int, x: wp.array(dtype=wp.vec3), v: wp.array(dtype=wp.vec3),
                         particle_id: wp.array(dtype=wp.int32), particle_type: wp.array(dtype=wp.int32),
-                        pressure_terms: wp.array(dtype=wp.vec2), box: Box, coeff: SDPDCoefficients,
+                        pressure_terms: wp.array(dtype=wp.vec2), box: Box, contrast: wp.vec4,
                         membrane_first: int, coupling: CouplingCoefficients, key: wp.uint32,
                         index: wp.array2d(dtype=wp.int32), count: wp.array(dtype=wp.int32)) -> wp.vec3:
     """Force on membrane vertex i: only the coupling to its fluid neighbours."""
@@ -155,7 +164,7 @@ def membrane_vertex_sum(i: int, x: wp.array(dtype=wp.vec3), v: wp.array(dtype=wp
         if j >= membrane_first or not is_fluid(particle_type[j]):
             continue
         fm += fluid_membrane_force(key, id_i, particle_id[j], box_displacement(xi - x[j], box), vi - v[j],
-                                   pressure_terms[j][1] < 0.0, coeff, coupling)
+                                   pressure_terms[j][1] < 0.0, contrast, coupling)
     return fm
 
 
@@ -179,6 +188,7 @@ def force_kernel(has_membrane: bool = True, has_contrast: bool = True, split_fri
             particle_replica: wp.array(dtype=wp.int32),
             replica_seed: wp.array(dtype=wp.uint32),
             replica_active: wp.array(dtype=wp.int32),
+            replica_contrast: wp.array(dtype=wp.vec4),
             pressure_terms: wp.array(dtype=wp.vec2),
             box: Box,
             coeff: SDPDCoefficients,
@@ -202,13 +212,13 @@ def force_kernel(has_membrane: bool = True, has_contrast: bool = True, split_fri
             torque[i] = wp.vec3()
             if wp.static(has_membrane):
                 if i >= membrane_first:
-                    f[i] = membrane_vertex_sum(i, x, v, particle_id, particle_type, pressure_terms, box, coeff,
+                    f[i] = membrane_vertex_sum(i, x, v, particle_id, particle_type, pressure_terms, box, replica_contrast[rep],
                                                membrane_first, coupling, key, index, count)
                     f_fric[i] = wp.vec3()
                     torque_fric[i] = wp.vec3()
                     return
-            fi, fr, ti = pair_sum(i, x, v, omega, particle_id, pressure_terms, box, coeff, membrane_first,
-                                  coupling, key, index, count)
+            fi, fr, ti = pair_sum(i, x, v, omega, particle_id, pressure_terms, box, coeff, replica_contrast[rep],
+                                  membrane_first, coupling, key, index, count)
             f[i] = fi
             f_fric[i] = fr
             torque_fric[i] = (-0.5 * coeff.spin_coupling) * ti
@@ -225,6 +235,7 @@ def force_kernel(has_membrane: bool = True, has_contrast: bool = True, split_fri
         particle_replica: wp.array(dtype=wp.int32),
         replica_seed: wp.array(dtype=wp.uint32),
         replica_active: wp.array(dtype=wp.int32),
+        replica_contrast: wp.array(dtype=wp.vec4),
         pressure_terms: wp.array(dtype=wp.vec2),
         box: Box,
         coeff: SDPDCoefficients,
@@ -240,7 +251,8 @@ def force_kernel(has_membrane: bool = True, has_contrast: bool = True, split_fri
         """f[i] [k_BT/µm] and torque[i] [k_BT] from all pairs within the cutoff (overwritten).
         Particles i >= membrane_first are membrane vertices (membrane_first = particle count: none).
         The pair noise of particle i's replica r is keyed on replica_seed[r] (uint32 [replicas]) and
-        replica-local particle ids, so a replica of a batch draws its run alone's numbers."""
+        replica-local particle ids, so a replica of a batch draws its run alone's numbers;
+        replica_contrast[r] (vec4 [replicas], ``contrast_row``) holds its viscosity contrast."""
         i = wp.tid()
         rep = particle_replica[i]
         if replica_active[rep] == 0:  # a frozen replica (``warpdld.batch``): its forces are not used
@@ -249,12 +261,12 @@ def force_kernel(has_membrane: bool = True, has_contrast: bool = True, split_fri
         box = replica_box(box, rep)
         if wp.static(has_membrane):
             if i >= membrane_first:
-                f[i] = membrane_vertex_sum(i, x, v, particle_id, particle_type, pressure_terms, box, coeff,
+                f[i] = membrane_vertex_sum(i, x, v, particle_id, particle_type, pressure_terms, box, replica_contrast[rep],
                                            membrane_first, coupling, key, index, count)
                 torque[i] = wp.vec3()
                 return
-        fi, fr, ti = pair_sum(i, x, v, omega, particle_id, pressure_terms, box, coeff, membrane_first, coupling,
-                              key, index, count)
+        fi, fr, ti = pair_sum(i, x, v, omega, particle_id, pressure_terms, box, coeff, replica_contrast[rep],
+                              membrane_first, coupling, key, index, count)
         f[i] = fi
         torque[i] = (-0.5 * coeff.spin_coupling) * ti
 

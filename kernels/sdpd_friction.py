@@ -31,6 +31,8 @@ def pair_friction_of_field(
     dv: wp.array(dtype=wp.vec3),
     dw: wp.array(dtype=wp.vec3),
     pressure_terms: wp.array(dtype=wp.vec2),
+    particle_replica: wp.array(dtype=wp.int32),
+    replica_contrast: wp.array(dtype=wp.vec4),
     box: Box,
     coeff: SDPDCoefficients,
     membrane_first: int,
@@ -41,7 +43,8 @@ def pair_friction_of_field(
     torque: wp.array(dtype=wp.vec3),
 ):
     """f = −(Γ q)_v [k_BT/µm] and torque = −(Γ q)_ω [k_BT]: the SDPD friction force and torque that the
-    velocity/spin field q = (dv, dw) [µm/τ, 1/τ] would feel (the force pass's F^D, same pair scales)."""
+    velocity/spin field q = (dv, dw) [µm/τ, 1/τ] would feel (the force pass's F^D, same pair scales:
+    replica_contrast[r] of i's replica r, ``sdpd_forces.contrast_row``)."""
     i = wp.tid()
     if i >= membrane_first:
         f[i] = wp.vec3()
@@ -72,7 +75,7 @@ def pair_friction_of_field(
         u = vij + (0.5 * coeff.spin_coupling) * wp.cross(rij, wi + dw[j])
         friction = float(1.0)
         if inner_i and ptj[1] < 0.0:
-            friction = coeff.inner_scale
+            friction = replica_contrast[particle_replica[i]][0]
         f_diss = -(friction * coeff.friction_a * w) * u - (friction * coeff.friction_b * w * wp.dot(e, vij)) * e
         fi += f_diss
         ti += wp.cross(rij, f_diss)

@@ -1,4 +1,4 @@
-"""Batched replicas (warpdld.batch): two DLD cells that differ in Ca, row shift and seed, advanced by
+"""Batched replicas (warpdld.batch): two DLD cells that differ in Ca, row shift and seed (and C), advanced by
 one set of launches, are each bitwise their run alone, through Verlet-list rebuilds that the two
 replicas need at different steps, and a frozen (decided) replica changes nothing of the other; and
 scenes that cannot share launches are refused by name."""
@@ -90,16 +90,20 @@ def test_each_replica_is_bitwise_its_run_alone(alone, flows):
         assert np.array_equal(getattr(alone[1].state, name).numpy(), getattr(batch.sim.state, name).numpy()[idx])
 
 
-def test_a_contrast_batch_keeps_each_replicas_masses_and_is_bitwise_alone(flows):
-    """C = 5 with the "matched" cytosol mass: the replicas' heavier cytosol and vertices are gathered with
-    them, so each replica still steps as its run alone (and shares the C = 1 points' pre-run)."""
-    points = [(0.05, 1.0, 3, "cells.viscosity_ratio=5"), (0.4, 2.0, 4, "cells.viscosity_ratio=5")]
+def test_replicas_of_different_contrast_share_a_batch_and_are_bitwise_alone(flows):
+    """C = 1 beside C = 5 with the "matched" cytosol mass (dt that of C = 1): the contrast is a
+    per-replica row of the force pass and the C = 5 replica's heavier cytosol and vertices are gathered
+    with it, so each replica steps as its run alone (the C = 1 one without the contrast branch)."""
+    points = [(0.05, 1.0, 3, "cells.viscosity_ratio=1"), (0.4, 2.0, 4, "cells.viscosity_ratio=5")]
     runs = [build_replica(scene(*p), DEVICE, flows, log=lambda m: None) for p in points]
     alone = [Simulation(r.model, r.state, r.meta["params"], device=DEVICE, seed=r.scene.run.seed,
                         cells=r.meta["cells"], walls=r.walls) for r in runs]
     masses = [sim.model.particle_mass.numpy().copy() for sim in alone]
-    assert all(m.max() > 2.0 * m.min() for m in masses)  # cytosol s m, vertices 3 m, solvent m
+    assert masses[0].max() == masses[0].min() and masses[1].max() > 2.0 * masses[1].min()  # C = 5: s m, 3 m
+    assert (alone[0].has_contrast, alone[1].has_contrast) == (False, True)
     batch = Batch([build_replica(scene(*p), DEVICE, flows, log=lambda m: None) for p in points], DEVICE)
+    assert batch.sim.has_contrast
+    np.testing.assert_allclose(batch.sim.replica_contrast.numpy()[:, 2], [1.0, 5.0])
     for sim in alone:
         sim.run(40)
     batch.sim.run(40)
@@ -113,10 +117,13 @@ def test_a_contrast_batch_keeps_each_replicas_masses_and_is_bitwise_alone(flows)
 
 def test_scenes_that_cannot_share_launches_are_refused(flows):
     a = build_replica(scene(0.05, 1.0, 3), "cpu", flows, log=lambda m: None)
-    contrast = dataclasses.replace(a, scene=dataclasses.replace(
-        a.scene, cells=dataclasses.replace(a.scene.cells, viscosity_ratio=5.0)))
+    cells = lambda run, **kw: dataclasses.replace(run, scene=dataclasses.replace(  # noqa: E731
+        run.scene, cells=dataclasses.replace(run.scene.cells, **kw)))
+    # the "solvent" cytosol mass: C sets dt, so C must agree (the default "matched" C may differ)
     with pytest.raises(InputError, match="cells.viscosity_ratio"):
-        _check_batchable([a, contrast])
+        _check_batchable([cells(a, cytosol_mass="solvent"), cells(a, cytosol_mass="solvent", viscosity_ratio=5.0)])
+    with pytest.raises(InputError, match="cells.cytosol_mass"):
+        _check_batchable([a, cells(a, cytosol_mass="solvent")])
     other_post = dataclasses.replace(a, meta={**a.meta, "geometry": dataclasses.replace(
         a.meta["geometry"], post_diameter_um=6.0)})
     with pytest.raises(InputError, match="geometry"):

@@ -129,3 +129,19 @@ def _physics(summaries):
 
 def _summaries_done(workspace) -> bool:
     return all(os.path.exists(os.path.join(d, ws.DONE_FILE)) for d in ws.point_dirs(str(workspace)))
+
+
+def test_contrast_splits_batches_only_where_it_sets_dt():
+    """With the "matched" cytosol mass (dt that of C = 1) points of C = 1 and C = 5 share a batch key; with
+    "solvent" (dt / s) they do not; Ca, Δλ and seed never split."""
+    from warpdld.scene import load_scene
+    from warpdld.sweep.run import batch_key
+
+    def key(*over):
+        return batch_key(load_scene("default", list(over)))
+
+    assert key("cells.viscosity_ratio=1") == key("cells.viscosity_ratio=5", "flow.capillary_number=0.4",
+                                                 "geometry.row_shift_um=3.6", "run.seed=9")
+    solvent = "cells.cytosol_mass=solvent"
+    assert key(solvent, "cells.viscosity_ratio=1") != key(solvent, "cells.viscosity_ratio=5")
+    assert key("cells.viscosity_ratio=5") != key(solvent, "cells.viscosity_ratio=5")

@@ -16,11 +16,14 @@ device, same scene):
   particles has moved skin/2 (``VerletList.replica_flag``), so the order of every floating-point
   sum is that of the run alone.
 
-What must be shared (one set of launches): the fluid's SDPD parameters other than d0 (η, c, dt, the
-cutoff: the same fluid and flow target), the box and post geometry other than Δλ, the mesh, and the
-r-RESPA substep count. Scenes that differ in the viscosity contrast C go into separate batches: the
-cytosol pairs' friction factor is one coefficient of the force pass (with ``cells.cytosol_mass =
-"solvent"`` C also sets dt). If the replicas' own substep counts differ (stiffer cells at low Ca need more),
+- its own viscosity contrast C: the cytosol pairs' friction factor and the cytosol's coupling to the
+  membrane are a per-replica row of the force pass (``Simulation.replica_contrast``), the cytosol's and
+  the vertices' masses per-particle arrays (``cells.cytosol_mass = "matched"`` keeps dt that of C = 1).
+
+What must be shared (one set of launches): the fluid's SDPD parameters other than d0 and C (η, c, dt,
+the cutoff: the same fluid and flow target), the box and post geometry other than Δλ, the mesh, and the
+r-RESPA substep count. With ``cells.cytosol_mass = "solvent"`` C sets dt, so there scenes that differ
+in C go into separate batches. If the replicas' own substep counts differ (stiffer cells at low Ca need more),
 the batch uses the largest for all: the same method at a finer inner step, and the one case where a
 replica is not bitwise its run alone (``Batch.bitwise_alone`` says which).
 """
@@ -84,9 +87,14 @@ def _check_batchable(runs: list[ReplicaRun]):
             raise InputError("cells.count", s.cells.count, "1 in a batch (one cell per replica)")
         if r.model.replica_count != 1:
             raise InputError("batch", r.model.replica_count, "scenes of one replica each")
-    _same("cells.viscosity_ratio", [r.scene.cells.viscosity_ratio for r in runs], "C sets the cytosol's pair friction")
-    _same("fluid", [dataclasses.replace(r.meta["params"], density_ref=p0.density_ref) for r in runs],
-          "one fluid and time step; only the calibrated d0 may differ")
+    _same("cells.cytosol_mass", [r.scene.cells.cytosol_mass for r in runs], "one way to weigh the cytosol")
+    if runs[0].scene.cells.cytosol_mass != "matched":  # then C also sets dt
+        _same("cells.viscosity_ratio", [r.scene.cells.viscosity_ratio for r in runs],
+              'C with cells.cytosol_mass = "solvent", where C sets dt')
+    own = lambda r: dataclasses.replace(r.meta["params"], density_ref=p0.density_ref,  # noqa: E731
+                                        inner_viscosity_ratio=p0.inner_viscosity_ratio)
+    _same("fluid", [own(r) for r in runs], "one fluid and time step; only the calibrated d0 and the contrast C "
+          "may differ")
     geo = lambda r: dataclasses.replace(r.meta["geometry"], row_shift_um=0.0)  # noqa: E731
     _same("geometry", [geo(r) for r in runs], "one post and cell; only the row shift may differ")
     _same("cells.mesh", [r.scene.cells.mesh for r in runs], "one mesh")
@@ -189,7 +197,8 @@ class Batch:
         self.cells, self.walls = cells, walls
         self.sim = Simulation(model, state, params, device=self.device, seed=[r.scene.run.seed for r in runs],
                               walls=walls, cells=cells, meta=runs[0].meta,
-                              density_ref=[r.meta["params"].density_ref for r in runs])
+                              density_ref=[r.meta["params"].density_ref for r in runs],
+                              viscosity_ratio=[r.meta["params"].inner_viscosity_ratio for r in runs])
         self.vertices_per_cell = c0.membrane.vertices_per_cell
 
     @property

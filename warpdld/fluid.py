@@ -211,7 +211,8 @@ class SDPDParams:
         if mode not in CYTOSOL_MASS_MODES:
             raise InputError("cells.cytosol_mass", mode, f"one of {', '.join(CYTOSOL_MASS_MODES)}")
         d = dataclasses.replace(self, inner_viscosity_ratio=float(ratio), cytosol_mass=mode)
-        return dataclasses.replace(d, dt=self.dt * d.inner_mass_scale / max(1.0, d.inner_friction_scale))
+        # the ratio first: it is exactly 1 for "matched", so dt is bitwise that of C = 1 (batchable)
+        return dataclasses.replace(d, dt=self.dt * (d.inner_mass_scale / max(1.0, d.inner_friction_scale)))
 
     def with_added_friction(self, extra_rate: float,
                             friction_courant: float = ADDED_FRICTION_COURANT) -> "SDPDParams":
@@ -232,10 +233,6 @@ class SDPDParams:
         c.noise_a = noise * math.sqrt(2.0 * self.kT * self.friction_a / self.dt)
         c.noise_ab = noise * math.sqrt(2.0 * self.kT * (self.friction_a + self.friction_b) / self.dt)
         c.seed = wp.uint32(seed & 0xFFFFFFFF)
-        c.inner_scale = self.inner_friction_scale
-        c.inner_noise_scale = math.sqrt(self.inner_friction_scale)
-        c.inner_coupling_scale = self.inner_viscosity_ratio
-        c.inner_coupling_noise_scale = math.sqrt(self.inner_viscosity_ratio)
         return c
 
     def as_dict(self) -> dict:
@@ -424,7 +421,8 @@ class PairFrictionUpdate:
                   outputs=out, device=sim.device)
         for c_dir, c_res in self.steps:
             wp.launch(kf.pair_friction_of_field, n,
-                      inputs=[s.particle_x, self._dir[0], self._dir[1], sim.pressure_terms, m.box, sim.coefficients,
+                      inputs=[s.particle_x, self._dir[0], self._dir[1], sim.pressure_terms, m.particle_replica,
+                              sim.replica_contrast, m.box, sim.coefficients,
                               sim.membrane_first, nb.index, nb.count],
                       outputs=self._friction_of_dir, device=sim.device)
             wp.launch(kf.friction_iterate, n,
@@ -449,7 +447,8 @@ def friction_spectrum_max(sim, iterations: int = 60, seed: int = 0) -> float:
     for _ in range(iterations):
         zv, zw = (wp.array(a.astype(np.float32), dtype=wp.vec3, device=sim.device) for a in z)
         wp.launch(kf.pair_friction_of_field, n,
-                  inputs=[s.particle_x, zv, zw, sim.pressure_terms, m.box, sim.coefficients, sim.membrane_first,
+                  inputs=[s.particle_x, zv, zw, sim.pressure_terms, m.particle_replica, sim.replica_contrast, m.box,
+                          sim.coefficients, sim.membrane_first,
                           nb.index, nb.count], outputs=[fv, fw], device=sim.device)
         gv, gw = -fv.numpy().astype(np.float64) / mass, -fw.numpy().astype(np.float64) / inertia
         gv *= free[:, None]

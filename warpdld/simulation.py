@@ -38,7 +38,7 @@ from warpdld.kernels import integrate as kint
 from warpdld.kernels import reorder
 from warpdld.kernels.membrane_coupling import make_coefficients
 from warpdld.kernels.neighbours import VerletList, wrapped_copy
-from warpdld.kernels.sdpd_forces import sdpd_kernels
+from warpdld.kernels.sdpd_forces import contrast_row, sdpd_kernels
 from warpdld.kernels.sdpd_smoothing import KERNEL_KINDS
 from warpdld.model import MODEL_MUTABLE_ARRAYS, MODEL_PARTICLE_ARRAYS, STATE_PARTICLE_ARRAYS, Model, State
 
@@ -65,8 +65,9 @@ class Simulation:
         walls: ``warpdld.walls.Walls`` of the solids, near-wall forces and drive (or None).
         cells: ``warpdld.cells.CellsInFluid`` whose membrane vertices are the particle tail (or None).
         meta: the builder's facts about the scene (units, geometry, meshes, report; ``builder.build``).
-        density_ref: EOS reference d0 [µm⁻³] per replica (default params.density_ref for all): the one
-            parameter in which the fluids of a batch's replicas differ (``warpdld.batch``).
+        density_ref: EOS reference d0 [µm⁻³] per replica (default params.density_ref for all), and
+        viscosity_ratio: the cytosol's contrast C per replica (default params.inner_viscosity_ratio for
+            all): the parameters in which the fluids of a batch's replicas may differ (``warpdld.batch``).
 
     Attributes:
         walls, cells, meta: as given.
@@ -81,7 +82,7 @@ class Simulation:
 
     def __init__(self, model: Model, state: State, params, device=None, seed: int = 0,
                  cell_reorder: bool = True, graph_steps: int | None = None, walls=None, cells=None, meta=None,
-                 density_ref=None):
+                 density_ref=None, viscosity_ratio=None):
         if params.friction_scheme not in self.friction_schemes:
             raise ValueError(f"{type(self).__name__} integrates the friction schemes {self.friction_schemes}, not "
                              f"{params.friction_scheme!r} (a fluid box: warpdld.validate.fluid.make_simulation)")
@@ -109,10 +110,16 @@ class Simulation:
         self.neighbours = VerletList(n, model.box, params.cutoff, params.skin, self.device,
                                      replica_count=model.replica_count)
         self.pressure_terms = wp.zeros(n, dtype=wp.vec2, device=self.device)
+        # per replica: the contrast row (s, √s, C, √C) of the cytosol's pair friction and coupling
+        ratios = np.broadcast_to(np.asarray(params.inner_viscosity_ratio if viscosity_ratio is None
+                                            else viscosity_ratio, np.float64), (model.replica_count,))
+        rows = [contrast_row(dataclasses.replace(params, inner_viscosity_ratio=float(c))) for c in ratios]
+        self.replica_contrast = wp.array(np.array(rows, np.float32), dtype=wp.vec4, device=self.device)
+        self.has_contrast = bool(np.any(ratios != 1.0))
         # the membrane branches compiled out without a cell, the cytosol's friction scale without a
         # viscosity contrast (wp.static flags)
-        self._density_kernel, self._force_kernel = sdpd_kernels(
-            has_membrane=cells is not None, has_contrast=params.inner_friction_scale != 1.0)
+        self._density_kernel, self._force_kernel = sdpd_kernels(has_membrane=cells is not None,
+                                                                has_contrast=self.has_contrast)
         d0 = np.broadcast_to(np.asarray(params.density_ref if density_ref is None else density_ref, np.float64),
                              (model.replica_count,))
         # per replica: the EOS reference d0 and p(d0)/d0², the walls' pressure term without walls
@@ -223,7 +230,8 @@ class Simulation:
                   outputs=[s.particle_density, self.pressure_terms], device=self.device)
         wp.launch(self._force_kernel, n,
                   inputs=[s.particle_x, s.particle_v, s.particle_omega, m.particle_id, m.particle_type,
-                          m.particle_replica, self.replica_seed, m.replica_active, self.pressure_terms, m.box, self.coefficients, self.membrane_first, self._coupling,
+                          m.particle_replica, self.replica_seed, m.replica_active, self.replica_contrast,
+                          self.pressure_terms, m.box, self.coefficients, self.membrane_first, self._coupling,
                           s.step_counter, nb.index, nb.count],
                   outputs=[s.particle_f, s.particle_torque], device=self.device)
 

@@ -1,6 +1,6 @@
 """Sweep points batched in one process: ``python -m warpdld.sweep.batch_point BATCH_DIR POINT_DIR ...``.
 
-The points (scenes that differ in Ca, Δλ and seed; ``warpdld.batch``) advance as replicas of one
+The points (scenes that differ in Ca, Δλ, seed and C; ``warpdld.batch``) advance as replicas of one
 ``Batch`` on one device. Each point has its own output file, ``POINT/out/out.h5``, in the run job's
 layout (docs/output.md): every ``output.interval`` steps (the run job's report steps) each undecided
 replica appends its stats row (time, temperature and mean u_x of its own particles, its cell's

@@ -86,8 +86,9 @@ def launch_batch(batch: tuple[str, list[str]], device: str, flow_cache: str | No
 
 
 def batch_key(scene) -> str:
-    """Points with the same key can share a batch (``warpdld.batch``): the scene but its Ca, row shift
-    and seed (``Batch`` checks the rest, e.g. that the substep counts allow bitwise replicas)."""
+    """Points with the same key can share a batch (``warpdld.batch``): the scene but its Ca, row shift,
+    seed and, with ``cells.cytosol_mass = "matched"`` (dt that of C = 1), its contrast C (``Batch`` checks
+    the rest, e.g. that the substep counts allow bitwise replicas)."""
     import json
 
     from ..scene import scene_to_dict
@@ -96,6 +97,8 @@ def batch_key(scene) -> str:
     d["flow"].pop("capillary_number", None)
     d["geometry"].pop("row_shift_um", None)
     d["run"].pop("seed", None)
+    if d["cells"].get("cytosol_mass", "matched") == "matched":
+        d["cells"].pop("viscosity_ratio", None)
     d.pop("source", None)
     d.pop("overrides", None)  # how the scene was made, not what it is
     return json.dumps(d, sort_keys=True, default=str)

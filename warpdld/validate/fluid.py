@@ -42,7 +42,7 @@ class SplitFrictionSimulation(Simulation):
         n = m.particle_count
         if not hasattr(self, "friction"):
             self.friction = PairFrictionUpdate(p, n, self.device)
-            self._kernels = sdpd_kernels(False, p.inner_viscosity_ratio != 1.0, split_friction=True)
+            self._kernels = sdpd_kernels(False, self.has_contrast, split_friction=True)
             first = True
         else:
             first = False
@@ -52,8 +52,8 @@ class SplitFrictionSimulation(Simulation):
                                       p.cutoff, self.replica_density_ref, p.p0, p.alpha, p.b, nb.index, nb.count],
                   outputs=[s.particle_density, self.pressure_terms], device=self.device)
         wp.launch(forces, n, inputs=[s.particle_x, s.particle_v, s.particle_omega, m.particle_id, m.particle_type,
-                                     m.particle_replica, self.replica_seed, m.replica_active, self.pressure_terms, m.box, self.coefficients, self.membrane_first,
-                                     self._coupling, s.step_counter, nb.index, nb.count],
+                                     m.particle_replica, self.replica_seed, m.replica_active, self.replica_contrast,
+                                     self.pressure_terms, m.box, self.coefficients, self.membrane_first, self._coupling, s.step_counter, nb.index, nb.count],
                   outputs=[s.particle_f, s.particle_torque, self.friction.f_fric, self.friction.torque_fric],
                   device=self.device)
         if not first:
