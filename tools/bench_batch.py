@@ -4,10 +4,13 @@ replicas of a DLD cell scene on one device, against R = 1 in the same call.
 Usage:
     python3 tools/bench_batch.py scenes/dld_rbc.toml --device cuda:0 --replicas 1 4 16 64 --steps 2000
     python3 tools/bench_batch.py scenes/dld_rbc.toml --device cpu --replicas 1 2 --steps 10 --warmup 2
+    python3 tools/bench_batch.py scenes/dld_rbc.toml --device cuda:0 --replicas 16 --viscosity-ratios 1 5
 
 The replicas are the scene at ``--seeds`` different seeds (each built as its run alone starts it,
 without the flow-only pre-run: throughput, not physics), cycled to R; distinct seeds make the
-replicas need their Verlet rebuilds at different steps, as a sweep's points do. Per R: build the
+replicas need their Verlet rebuilds at different steps, as a sweep's points do. ``--viscosity-ratios``
+gives seed k the contrast C of entry k mod their count (a batch of mixed C: the contrast branch of
+the force pass and heavier cytosol in some replicas; default the scene's C for all). Per R: build the
 batch, run ``--warmup`` steps (compilation, graph capture), then time ``--steps`` steps with a device
 sync at both ends. Rows per hour = R × 3600 × steps/s ÷ steps per post passage (the run job's
 number for the scene: λ/(U_ave dt)). Prints one JSON line per R and a Markdown table with card, date
@@ -31,6 +34,7 @@ def main(argv=None) -> int:
     ap.add_argument("--seeds", type=int, default=4)
     ap.add_argument("--steps", type=int, default=2000)
     ap.add_argument("--warmup", type=int, default=200)
+    ap.add_argument("--viscosity-ratios", type=float, nargs="+", default=[])
     ap.add_argument("-o", dest="overrides", action="append", default=[])
     args = ap.parse_args(argv)
     from warpdld.cli import tool_device
@@ -41,16 +45,24 @@ def main(argv=None) -> int:
             print(f"bench_batch: {key}: got {value}, expected > 0", file=sys.stderr)
             return 2
     wp.config.quiet = True
-    from warpdld.batch import Batch, ReplicaRun
+    from warpdld.batch import Batch, ReplicaRun, _check_batchable
+    from warpdld.errors import InputError
     from warpdld.builder import build_run
     from warpdld.scene import load_scene
     from bench_scene import passages  # the script's own folder is on sys.path
 
     runs = []
-    for seed in range(args.seeds):
-        scene = load_scene(args.scene, [*args.overrides, f"run.seed={seed}"])
-        model, state, walls, meta = build_run(scene, args.device)
-        runs.append(ReplicaRun(scene, model, state, walls, meta, None))
+    contrast = lambda k: [f"cells.viscosity_ratio={args.viscosity_ratios[k % len(args.viscosity_ratios)]}"] \
+        if args.viscosity_ratios else []  # noqa: E731
+    try:
+        for seed in range(args.seeds):
+            scene = load_scene(args.scene, [*args.overrides, f"run.seed={seed}", *contrast(seed)])
+            model, state, walls, meta = build_run(scene, args.device)
+            runs.append(ReplicaRun(scene, model, state, walls, meta, None))
+        _check_batchable(runs)
+    except InputError as e:
+        print(f"bench_batch: {e}", file=sys.stderr)
+        return 2
     rows = []
     for R in args.replicas:
         batch = Batch([runs[k % len(runs)] for k in range(R)], args.device)
@@ -69,7 +81,8 @@ def main(argv=None) -> int:
                      "steps_per_s": rate, "particle_steps_per_s": rate * sim.model.particle_count,
                      "steps_per_post_passage": per["steps_per_post_passage"],
                      "rows_per_hour": R * per["post_passages_per_hour"], "list_builds": sim.neighbours.builds - builds,
-                     "substeps": batch.substeps})
+                     "substeps": batch.substeps,
+                     "viscosity_ratios": sorted({r.scene.cells.viscosity_ratio for r in batch.runs})})
         print(json.dumps(rows[-1]), flush=True)
         del batch, sim
     base = rows[0]["rows_per_hour"] / rows[0]["replicas"] if rows[0]["replicas"] == 1 else None
