@@ -71,7 +71,7 @@ def test_batched_sweep_gives_the_unbatched_summaries_and_files(sweep_file, unbat
         assert summary["analysis"]["cell_u_rbc_um_s"] > 0.0  # the cells moved
         assert summary == unbatched[name], name
     done = ws.read_json(os.path.join(workspace, ws.POINTS_DIR, "Ca0.4_dl2", ws.DONE_FILE))
-    assert done["batch"] == sorted(batched) and done["bitwise_alone"] is True
+    assert sorted(done["batch"]) == sorted(batched) and done["bitwise_alone"] is True
     for name in batched:  # the point's own file, report for report the run job's
         frames, alone = read_group(_out(workspace, name), "fields/cell"), read_group(_out(alone_workspace, name),
                                                                                     "fields/cell")
@@ -145,3 +145,44 @@ def test_contrast_splits_batches_only_where_it_sets_dt():
     solvent = "cells.cytosol_mass=solvent"
     assert key(solvent, "cells.viscosity_ratio=1") != key(solvent, "cells.viscosity_ratio=5")
     assert key("cells.viscosity_ratio=5") != key(solvent, "cells.viscosity_ratio=5")
+
+
+def test_batches_put_points_of_one_row_budget_together(tmp_path):
+    """A batch runs until its last replica is decided: in grid order (Δλ fastest) batches of 2 would
+    pair a 2n = 35-row point with a 16-row one; grouped by the row budget, each batch holds one Δλ,
+    the longest first."""
+    from warpdld.scene import load_scene
+    from warpdld.sweep.run import batches, row_target
+
+    grid = [(ca, dl) for ca in (0.05, 0.4) for dl in (2.0, 4.4)]
+    points = [(load_scene("default", [f"flow.capillary_number={ca}", f"geometry.row_shift_um={dl}"]), f"Ca{ca}_dl{dl}")
+              for ca, dl in grid]
+    assert [row_target(s) for s, _ in points] == [35, 16, 35, 16]  # λ = 35 µm: 2n rounded up
+    made = batches(points, 2, str(tmp_path))
+    assert [members for _, members in made] == [["Ca0.05_dl2.0", "Ca0.4_dl2.0"], ["Ca0.05_dl4.4", "Ca0.4_dl4.4"]]
+    assert len({d for d, _ in made}) == 2
+    assert row_target(load_scene("default", ["run.rows=7"])) == 7
+
+
+def test_a_batch_keeps_its_members_when_some_are_done(tmp_path):
+    """A rerun after some replicas of a batch were decided starts the same batch (same members, same
+    directory, so its checkpoint is found and its other points resume), and skips a batch whose points
+    are all done."""
+    from types import SimpleNamespace
+
+    from warpdld.scene import load_scene
+    from warpdld.sweep.run import pending_batches
+
+    grid = [(ca, dl) for ca in (0.05, 0.4) for dl in (2.0, 4.4)]
+    points = [SimpleNamespace(scene=load_scene("default", [f"flow.capillary_number={ca}",
+                                                           f"geometry.row_shift_um={dl}"])) for ca, dl in grid]
+    dirs = [f"Ca{ca}_dl{dl}" for ca, dl in grid]
+
+    def pending(done):
+        states = {d: "done" if d in done else "interrupted" for d in dirs}
+        return pending_batches(points, dirs, states, {d for d in dirs if d not in done}, 2, str(tmp_path))
+
+    first = pending(set())
+    assert [m for _, m in first] == [["Ca0.05_dl2.0", "Ca0.4_dl2.0"], ["Ca0.05_dl4.4", "Ca0.4_dl4.4"]]
+    assert pending({"Ca0.4_dl2.0"}) == first
+    assert pending({"Ca0.05_dl2.0", "Ca0.4_dl2.0"}) == first[1:]

@@ -104,21 +104,44 @@ def batch_key(scene) -> str:
     return json.dumps(d, sort_keys=True, default=str)
 
 
+def row_target(scene) -> int:
+    """The rows a point runs to at most: ``run.rows``, else 2n (n = λ/Δλ; 0 without a row shift)."""
+    from ..analysis.dld_cell import default_rows
+
+    g = scene.geometry
+    if scene.run.rows:
+        return int(scene.run.rows)
+    return default_rows(g.spacing_um, g.row_shift_um) if g.row_shift_um > 0 else 0
+
+
 def batches(points_and_dirs, size: int, workspace: str) -> list[tuple[str, list[str]]]:
-    """The points in grid order, grouped by ``batch_key`` into batches of at most ``size``; each batch's
-    directory (its checkpoint and log) is named by its points, so a rerun finds it again."""
+    """The points grouped by ``batch_key`` into batches of at most ``size``, inside a group the longest
+    first (``row_target`` descending, then grid order): a batch runs until its last replica is decided,
+    so points of one row budget (one Δλ) go together and few slots idle frozen. Each batch's directory
+    (its checkpoint and log) is named by its points, so a rerun finds it again."""
     import hashlib
 
-    groups: dict[str, list[str]] = {}
-    for scene, d in points_and_dirs:
-        groups.setdefault(batch_key(scene), []).append(d)
+    groups: dict[str, list[tuple[int, int, str]]] = {}
+    for k, (scene, d) in enumerate(points_and_dirs):
+        groups.setdefault(batch_key(scene), []).append((-row_target(scene), k, d))
     out = []
-    for members in groups.values():
+    for group in groups.values():
+        members = [d for _, _, d in sorted(group)]
         for k in range(0, len(members), size):
             chunk = members[k:k + size]
             tag = hashlib.sha256("\n".join(os.path.basename(d) for d in chunk).encode()).hexdigest()[:12]
             out.append((os.path.join(workspace, BATCHES_DIR, f"batch-{tag}"), chunk))
     return out
+
+
+def pending_batches(points, dirs: list[str], states: dict, todo: set, size: int,
+                    workspace: str) -> list[tuple[str, list[str]]]:
+    """The batches to start or resume: ``batches`` over the points done or to run, those with a point to
+    run. Done points keep their place, so a batch interrupted after some of its replicas were decided
+    keeps its members, its directory and its checkpoint, and its other points resume from there (its
+    done replicas are built and frozen at once, ``batch_point``)."""
+    chosen = [(p.scene, d) for p, d in zip(points, dirs) if d in todo or states[d] == "done"]
+    return [item for item in batches(chosen, size, workspace) if any(d in todo for d in item[1])]
 
 
 def flow_group(scene, name: str) -> str:
@@ -252,8 +275,7 @@ def run_sweep(sweep, workspace: str, *, executor: str = "local", device: str | N
     running, ended, failed = {}, 0, 0
     try:
         if batch > 1:  # batches: each process develops (or loads) the pre-runs of its row shifts itself
-            chosen = [(p.scene, d) for p, d in zip(sweep.points, dirs) if d in todo]
-            for item in batches(chosen, batch, workspace):
+            for item in pending_batches(sweep.points, dirs, states, set(todo), batch, workspace):
                 running[pool.submit(launch_batch, item, cache)] = (None, item[1])
             groups = {}
         for key, members in groups.items():  # one per flow group first (all, if its flow is cached)
@@ -273,6 +295,8 @@ def run_sweep(sweep, workspace: str, *, executor: str = "local", device: str | N
                         ws.write_failed(m, f"{type(e).__name__}: {e}", "executor")
                         results.append({"point": os.path.basename(m), "rc": None, "state": "failed"})
                 for d, result in zip(members, results if isinstance(results, list) else [results]):
+                    if d not in todo:  # a batch's member that was done before: frozen from its start
+                        continue
                     ended += 1
                     failed += result["state"] == "failed"
                     echo(f"[{ended}/{len(todo)}] {result['point']}: {_describe(d, result['state'])}")
