@@ -164,25 +164,37 @@ def test_batches_put_points_of_one_row_budget_together(tmp_path):
     assert row_target(load_scene("default", ["run.rows=7"])) == 7
 
 
-def test_a_batch_keeps_its_members_when_some_are_done(tmp_path):
-    """A rerun after some replicas of a batch were decided starts the same batch (same members, same
-    directory, so its checkpoint is found and its other points resume), and skips a batch whose points
-    are all done."""
+def test_a_stopped_batch_is_resumed_with_its_members(tmp_path):
+    """A point whose batch left a checkpoint rejoins that batch with all its members (done ones too, so
+    the checkpoint's point list matches and its progress is kept), whatever the grouping would make now;
+    the other points to run are grouped afresh, without the done ones."""
     from types import SimpleNamespace
 
     from warpdld.scene import load_scene
-    from warpdld.sweep.run import pending_batches
+    from warpdld.sweep.batch_point import CHECKPOINT
+    from warpdld.sweep.run import BATCHES_DIR, pending_batches
 
     grid = [(ca, dl) for ca in (0.05, 0.4) for dl in (2.0, 4.4)]
     points = [SimpleNamespace(scene=load_scene("default", [f"flow.capillary_number={ca}",
                                                            f"geometry.row_shift_um={dl}"])) for ca, dl in grid]
-    dirs = [f"Ca{ca}_dl{dl}" for ca, dl in grid]
-
-    def pending(done):
-        states = {d: "done" if d in done else "interrupted" for d in dirs}
-        return pending_batches(points, dirs, states, {d for d in dirs if d not in done}, 2, str(tmp_path))
-
-    first = pending(set())
-    assert [m for _, m in first] == [["Ca0.05_dl2.0", "Ca0.4_dl2.0"], ["Ca0.05_dl4.4", "Ca0.4_dl4.4"]]
-    assert pending({"Ca0.4_dl2.0"}) == first
-    assert pending({"Ca0.05_dl2.0", "Ca0.4_dl2.0"}) == first[1:]
+    dirs = [str(tmp_path / ws.POINTS_DIR / f"Ca{ca}_dl{dl}") for ca, dl in grid]
+    for d in dirs:
+        os.makedirs(d)
+    name = os.path.basename
+    fresh = pending_batches(points, dirs, set(dirs), 2, str(tmp_path))
+    assert [[name(d) for d in m] for _, m in fresh] == [["Ca0.05_dl2.0", "Ca0.4_dl2.0"], ["Ca0.05_dl4.4", "Ca0.4_dl4.4"]]
+    # an older grouping (Δλ mixed) was stopped after a checkpoint, one of its points decided since
+    old_members = [dirs[0], dirs[1]]  # Ca0.05 at Δλ 2.0 and 4.4
+    old_dir = tmp_path / BATCHES_DIR / "batch-old"
+    os.makedirs(old_dir)
+    (old_dir / CHECKPOINT).write_bytes(b"")
+    for d in old_members:
+        ws.write_json(os.path.join(d, ws.BATCH_FILE), {"batch_dir": "/elsewhere/batch-old",
+                                                       "points": [name(m) for m in old_members]})
+    todo = set(dirs) - {dirs[0]}  # dirs[0] is done
+    made = pending_batches(points, dirs, todo, 2, str(tmp_path))
+    assert made[0] == (str(old_dir), old_members)  # rejoined, the done member kept in its place
+    assert [[name(d) for d in m] for _, m in made[1:]] == [["Ca0.4_dl2.0", "Ca0.4_dl4.4"]]
+    (old_dir / CHECKPOINT).unlink()  # no checkpoint: nothing to resume, the points to run grouped afresh
+    assert [[name(d) for d in m] for _, m in pending_batches(points, dirs, todo, 2, str(tmp_path))] == \
+        [["Ca0.4_dl2.0", "Ca0.05_dl4.4"], ["Ca0.4_dl4.4"]]

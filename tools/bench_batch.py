@@ -10,7 +10,8 @@ The replicas are the scene at ``--seeds`` different seeds (each built as its run
 without the flow-only pre-run: throughput, not physics), cycled to R; distinct seeds make the
 replicas need their Verlet rebuilds at different steps, as a sweep's points do. ``--viscosity-ratios``
 gives seed k the contrast C of entry k mod their count (a batch of mixed C: the contrast branch of
-the force pass and heavier cytosol in some replicas; default the scene's C for all). Per R: build the
+the force pass and heavier cytosol in some replicas; default the scene's C for all; R = 1 is seed 0,
+the first entry's C, so the "vs 1 replica" ratio includes the contrast branch's cost). Per R: build the
 batch, run ``--warmup`` steps (compilation, graph capture), then time ``--steps`` steps with a device
 sync at both ends. Rows per hour = R × 3600 × steps/s ÷ steps per post passage (the run job's
 number for the scene: λ/(U_ave dt)). Prints one JSON line per R and a Markdown table with card, date
@@ -44,6 +45,10 @@ def main(argv=None) -> int:
         if value <= 0:
             print(f"bench_batch: {key}: got {value}, expected > 0", file=sys.stderr)
             return 2
+    if args.seeds < len(args.viscosity_ratios):
+        print(f"bench_batch: --seeds: got {args.seeds}, expected >= {len(args.viscosity_ratios)} (one seed per "
+              "--viscosity-ratios entry at least)", file=sys.stderr)
+        return 2
     wp.config.quiet = True
     from warpdld.batch import Batch, ReplicaRun, _check_batchable
     from warpdld.errors import InputError

@@ -98,6 +98,7 @@ def run_batch_points(batch_dir: str, point_dirs: list[str], device: str, flow_ca
     os.makedirs(batch_dir, exist_ok=True)
     ckpt = os.path.join(batch_dir, CHECKPOINT)
     names = [os.path.basename(d) for d in point_dirs]
+    done_before = {d for d in point_dirs if os.path.exists(os.path.join(d, ws.DONE_FILE))}
     resumed = os.path.exists(ckpt)
     rc = 3
     writers = []
@@ -204,7 +205,8 @@ def run_batch_points(batch_dir: str, point_dirs: list[str], device: str, flow_ca
             if writer is not None:
                 writer.close()
     for d in point_dirs:
-        ws.append_attempt(d, t0, time.time(), rc, resumed)
+        if d not in done_before:  # a done batch-mate of a resumed batch made no attempt
+            ws.append_attempt(d, t0, time.time(), rc, resumed)
     return rc
 
 

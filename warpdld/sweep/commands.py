@@ -32,7 +32,7 @@ def add_parsers(sub, device) -> None:
                    help="local GPU runs: points at once per GPU (default 1)")
     r.add_argument("--batch", metavar="R", type=int, default=1,
                    help="up to R points per process as batched replicas of one simulation (points that differ "
-                        "only in Ca, row shift and seed; default 1: a process per point)")
+                        "only in Ca, row shift, seed and, with the matched cytosol mass, C; default 1: a process per point)")
     r.add_argument("--retry-failed", action="store_true", help="run failed points again")
     for name, text in (("status", "print one line per point: state, step, rows, I_d, mode, wall time"),
                        ("collect", "write the sweep's CSV (Ca, Δλ, C, seed, I_d, mode, u_RBC/U_ave, ...)"),

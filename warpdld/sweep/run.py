@@ -25,6 +25,7 @@ import sys
 import threading
 
 from . import workspace as ws
+from .batch_point import CHECKPOINT
 from ..errors import InputError
 from ..io.paths import check_output_path
 from .results import point_row
@@ -134,14 +135,24 @@ def batches(points_and_dirs, size: int, workspace: str) -> list[tuple[str, list[
     return out
 
 
-def pending_batches(points, dirs: list[str], states: dict, todo: set, size: int,
-                    workspace: str) -> list[tuple[str, list[str]]]:
-    """The batches to start or resume: ``batches`` over the points done or to run, those with a point to
-    run. Done points keep their place, so a batch interrupted after some of its replicas were decided
-    keeps its members, its directory and its checkpoint, and its other points resume from there (its
-    done replicas are built and frozen at once, ``batch_point``)."""
-    chosen = [(p.scene, d) for p, d in zip(points, dirs) if d in todo or states[d] == "done"]
-    return [item for item in batches(chosen, size, workspace) if any(d in todo for d in item[1])]
+def pending_batches(points, dirs: list[str], todo: set, size: int, workspace: str) -> list[tuple[str, list[str]]]:
+    """The batches to resume or start. A point to run whose ``batch.json`` names a batch that left a
+    checkpoint rejoins it with that batch's members (done ones are built and frozen at once,
+    ``batch_point``), whatever the grouping rule or the batch size is now, so its progress is not lost
+    when some of its batch-mates were decided or failed since; the other points to run are grouped
+    afresh (``batches``)."""
+    by_name = {os.path.basename(d): d for d in dirs}
+    resumed: dict[str, list[str]] = {}
+    for d in dirs:
+        record = ws.read_json(os.path.join(d, ws.BATCH_FILE)) if d in todo else None
+        if not record or not all(m in by_name for m in record.get("points", [])):
+            continue
+        batch_dir = os.path.join(workspace, BATCHES_DIR, os.path.basename(record["batch_dir"]))
+        if os.path.exists(os.path.join(batch_dir, CHECKPOINT)):
+            resumed.setdefault(batch_dir, [by_name[m] for m in record["points"]])
+    claimed = {m for members in resumed.values() for m in members}
+    fresh = [(p.scene, d) for p, d in zip(points, dirs) if d in todo and d not in claimed]
+    return list(resumed.items()) + batches(fresh, size, workspace)
 
 
 def flow_group(scene, name: str) -> str:
@@ -275,7 +286,7 @@ def run_sweep(sweep, workspace: str, *, executor: str = "local", device: str | N
     running, ended, failed = {}, 0, 0
     try:
         if batch > 1:  # batches: each process develops (or loads) the pre-runs of its row shifts itself
-            for item in pending_batches(sweep.points, dirs, states, set(todo), batch, workspace):
+            for item in pending_batches(sweep.points, dirs, set(todo), batch, workspace):
                 running[pool.submit(launch_batch, item, cache)] = (None, item[1])
             groups = {}
         for key, members in groups.items():  # one per flow group first (all, if its flow is cached)
@@ -292,10 +303,12 @@ def run_sweep(sweep, workspace: str, *, executor: str = "local", device: str | N
                 except Exception as e:  # noqa: BLE001 (a lost Dask worker, say: record, go on)
                     results = []
                     for m in members:
-                        ws.write_failed(m, f"{type(e).__name__}: {e}", "executor")
-                        results.append({"point": os.path.basename(m), "rc": None, "state": "failed"})
+                        if m in todo:  # a batch-mate done before keeps its done marker alone
+                            ws.write_failed(m, f"{type(e).__name__}: {e}", "executor")
+                        results.append({"point": os.path.basename(m), "rc": None,
+                                        "state": "failed" if m in todo else "done"})
                 for d, result in zip(members, results if isinstance(results, list) else [results]):
-                    if d not in todo:  # a batch's member that was done before: frozen from its start
+                    if d not in todo:  # a resumed batch's member that was done before: frozen from its start
                         continue
                     ended += 1
                     failed += result["state"] == "failed"
