@@ -143,14 +143,18 @@ def pending_batches(points, dirs: list[str], todo: set, size: int, workspace: st
     afresh (``batches``)."""
     by_name = {os.path.basename(d): d for d in dirs}
     resumed: dict[str, list[str]] = {}
+    claimed: set[str] = set()
     for d in dirs:
         record = ws.read_json(os.path.join(d, ws.BATCH_FILE)) if d in todo else None
         if not record or not all(m in by_name for m in record.get("points", [])):
             continue
         batch_dir = os.path.join(workspace, BATCHES_DIR, os.path.basename(record["batch_dir"]))
-        if os.path.exists(os.path.join(batch_dir, CHECKPOINT)):
-            resumed.setdefault(batch_dir, [by_name[m] for m in record["points"]])
-    claimed = {m for members in resumed.values() for m in members}
+        members = [by_name[m] for m in record["points"]]
+        # one batch per point: a member already in an earlier resumed batch keeps that one
+        if batch_dir not in resumed and not claimed & set(members) and \
+                os.path.exists(os.path.join(batch_dir, CHECKPOINT)):
+            resumed[batch_dir] = members
+            claimed |= set(members)
     fresh = [(p.scene, d) for p, d in zip(points, dirs) if d in todo and d not in claimed]
     return list(resumed.items()) + batches(fresh, size, workspace)
 
