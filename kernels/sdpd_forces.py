@@ -212,8 +212,8 @@ def force_kernel(has_membrane: bool = True, has_contrast: bool = True, split_fri
             torque[i] = wp.vec3()
             if wp.static(has_membrane):
                 if i >= membrane_first:
-                    f[i] = membrane_vertex_sum(i, x, v, particle_id, particle_type, pressure_terms, box, replica_contrast[rep],
-                                               membrane_first, coupling, key, index, count)
+                    f[i] = membrane_vertex_sum(i, x, v, particle_id, particle_type, pressure_terms, box,
+                                               replica_contrast[rep], membrane_first, coupling, key, index, count)
                     f_fric[i] = wp.vec3()
                     torque_fric[i] = wp.vec3()
                     return
@@ -261,8 +261,8 @@ def force_kernel(has_membrane: bool = True, has_contrast: bool = True, split_fri
         box = replica_box(box, rep)
         if wp.static(has_membrane):
             if i >= membrane_first:
-                f[i] = membrane_vertex_sum(i, x, v, particle_id, particle_type, pressure_terms, box, replica_contrast[rep],
-                                           membrane_first, coupling, key, index, count)
+                f[i] = membrane_vertex_sum(i, x, v, particle_id, particle_type, pressure_terms, box,
+                                           replica_contrast[rep], membrane_first, coupling, key, index, count)
                 torque[i] = wp.vec3()
                 return
         fi, fr, ti = pair_sum(i, x, v, omega, particle_id, pressure_terms, box, coeff, replica_contrast[rep],

@@ -56,6 +56,7 @@ def pair_friction_of_field(
     pti = pressure_terms[i]
     inner_i = pti[1] < 0.0
     inv_di = wp.abs(pti[1])
+    inner_scale = replica_contrast[particle_replica[i]][0]  # s of i's replica (pairs never cross replicas)
     h2 = coeff.h * coeff.h
     fi = wp.vec3()
     ti = wp.vec3()
@@ -75,7 +76,7 @@ def pair_friction_of_field(
         u = vij + (0.5 * coeff.spin_coupling) * wp.cross(rij, wi + dw[j])
         friction = float(1.0)
         if inner_i and ptj[1] < 0.0:
-            friction = replica_contrast[particle_replica[i]][0]
+            friction = inner_scale
         f_diss = -(friction * coeff.friction_a * w) * u - (friction * coeff.friction_b * w * wp.dot(e, vij)) * e
         fi += f_diss
         ti += wp.cross(rij, f_diss)

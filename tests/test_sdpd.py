@@ -180,8 +180,8 @@ def _launch_pair_passes(sim, density_kernel, force_kernel):
                                          p.cutoff, sim.replica_density_ref, p.p0, p.alpha, p.b, nb.index, nb.count],
               outputs=out[:2], device=DEVICE)
     wp.launch(force_kernel, n, inputs=[s.particle_x, s.particle_v, s.particle_omega, m.particle_id, m.particle_type,
-                                       m.particle_replica, sim.replica_seed, m.replica_active, sim.replica_contrast, out[1],
-                                       m.box, sim.coefficients, sim.membrane_first, sim._coupling,
+                                       m.particle_replica, sim.replica_seed, m.replica_active, sim.replica_contrast,
+                                       out[1], m.box, sim.coefficients, sim.membrane_first, sim._coupling,
                                        s.step_counter, nb.index, nb.count], outputs=out[2:], device=DEVICE)
     return [a.numpy() for a in out]
 
@@ -331,7 +331,8 @@ def test_chebyshev_steps_solve_the_midpoint_equation():
         wp.launch(pair_friction_of_field, len(v_before),
                   inputs=[sim.state.particle_x, wp.array(dq[0], dtype=wp.vec3, device=DEVICE),
                           wp.array(dq[1], dtype=wp.vec3, device=DEVICE), sim.pressure_terms,
-                          sim.model.particle_replica, sim.replica_contrast, sim.model.box, sim.coefficients, sim.membrane_first, sim.neighbours.index, sim.neighbours.count],
+                          sim.model.particle_replica, sim.replica_contrast, sim.model.box, sim.coefficients,
+                          sim.membrane_first, sim.neighbours.index, sim.neighbours.count],
                   outputs=[f, t], device=DEVICE)
         res_v = dq[0] - 0.5 * params.dt / params.mass * f.numpy() - rhs_v
         res_w = dq[1] - 0.5 * params.dt / params.inertia * t.numpy() - rhs_w

@@ -151,8 +151,9 @@ def test_batches_put_points_of_one_row_budget_together(tmp_path):
     """A batch runs until its last replica is decided: in grid order (Δλ fastest) batches of 2 would
     pair a 2n = 35-row point with a 16-row one; grouped by the row budget, each batch holds one Δλ,
     the longest first."""
+    from warpdld.analysis.dld_cell import scene_rows_target as row_target
     from warpdld.scene import load_scene
-    from warpdld.sweep.run import batches, row_target
+    from warpdld.sweep.run import batches
 
     grid = [(ca, dl) for ca in (0.05, 0.4) for dl in (2.0, 4.4)]
     points = [(load_scene("default", [f"flow.capillary_number={ca}", f"geometry.row_shift_um={dl}"]), f"Ca{ca}_dl{dl}")
@@ -182,7 +183,8 @@ def test_a_stopped_batch_is_resumed_with_its_members(tmp_path):
         os.makedirs(d)
     name = os.path.basename
     fresh = pending_batches(points, dirs, set(dirs), 2, str(tmp_path))
-    assert [[name(d) for d in m] for _, m in fresh] == [["Ca0.05_dl2.0", "Ca0.4_dl2.0"], ["Ca0.05_dl4.4", "Ca0.4_dl4.4"]]
+    assert [[name(d) for d in m] for _, m in fresh] == [["Ca0.05_dl2.0", "Ca0.4_dl2.0"],
+                                                        ["Ca0.05_dl4.4", "Ca0.4_dl4.4"]]
     # an older grouping (Δλ mixed) was stopped after a checkpoint, one of its points decided since
     old_members = [dirs[0], dirs[1]]  # Ca0.05 at Δλ 2.0 and 4.4
     old_dir = tmp_path / BATCHES_DIR / "batch-old"

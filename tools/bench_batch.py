@@ -57,11 +57,10 @@ def main(argv=None) -> int:
     from bench_scene import passages  # the script's own folder is on sys.path
 
     runs = []
-    contrast = lambda k: [f"cells.viscosity_ratio={args.viscosity_ratios[k % len(args.viscosity_ratios)]}"] \
-        if args.viscosity_ratios else []  # noqa: E731
+    contrasts = [[f"cells.viscosity_ratio={c}"] for c in args.viscosity_ratios] or [[]]
     try:
         for seed in range(args.seeds):
-            scene = load_scene(args.scene, [*args.overrides, f"run.seed={seed}", *contrast(seed)])
+            scene = load_scene(args.scene, [*args.overrides, f"run.seed={seed}", *contrasts[seed % len(contrasts)]])
             model, state, walls, meta = build_run(scene, args.device)
             runs.append(ReplicaRun(scene, model, state, walls, meta, None))
         _check_batchable(runs)

@@ -240,12 +240,11 @@ class BatchResult:
 def replica_verdict(run: ReplicaRun, track: np.ndarray):
     """The run job's verdict (``analysis.dld_cell.verdict``) of one replica from its centroid track
     [n, 3] (time [s], x, y [µm]): its run.rows (0: 2n) and its run.verdict (the early zigzag rule)."""
-    from .analysis.dld_cell import default_rows, verdict
+    from .analysis.dld_cell import scene_rows_target, verdict
 
     g = run.scene.geometry
-    target = run.scene.run.rows or default_rows(g.spacing_um, g.row_shift_um)
     return verdict(track[:, 1], track[:, 2], run.meta["geometry"].post_centre_um, g.spacing_um, g.row_shift_um,
-                   target, zigzag_periods=1 if run.scene.run.verdict else 0)
+                   scene_rows_target(run.scene), zigzag_periods=1 if run.scene.run.verdict else 0)
 
 
 def run_batch(batch: Batch, max_steps: int, report_steps: int, log=print) -> BatchResult:

@@ -502,7 +502,7 @@ def _stage(text: str):
 
 def _run_job(scene, out_dir, device, resumed, flow_cache, log) -> int:
     """The run; ``resumed``: :func:`load_resume`'s (arrays, meta), or None for a new run."""
-    from .analysis.dld_cell import default_rows, verdict
+    from .analysis.dld_cell import scene_rows_target, verdict
     from .builder import MA_LIMIT, RE_LIMIT, build_run, make_simulation
     from .flow_prerun import develop_flow, needs_prerun
 
@@ -533,7 +533,7 @@ def _run_job(scene, out_dir, device, resumed, flow_cache, log) -> int:
             raise InputError("run.force", False, f"true to start with Ma = {derived['Ma']:.3g} >= {MA_LIMIT}")
     g = scene.geometry
     judged = g.kind == "dld" and cells is not None and g.row_shift_um > 0.0
-    rows_target = (scene.run.rows or default_rows(g.spacing_um, g.row_shift_um)) if judged else 0
+    rows_target = scene_rows_target(scene) if judged else 0
     total = run_length(scene, derived["dt_s"])
 
     _stage("compiling kernels and building the neighbour list")

@@ -53,7 +53,8 @@ REYNOLDS_TARGET = 0.25
 #: at Re 0.2, Ma 0.005 (c ≈ 158 µm/τ); at the default Re 0.25, Ma 0.008 (c ≈ 100–110 µm/τ, a softer
 #: fluid) the same quick box flows 0.926 × as thick (0.919 ± 0.02 over fc 0.4–1.6 against 0.992 ± 0.013,
 #: docs/fluid.md "Time step"), so the friction is raised by 1 + (1/0.926 − 1)/0.684 (the slope of the
-#: time, now ``INNER_FRICTION_SLOPE``) = 1.117: 1.42/1.117 = 1.27 (CPU quick box, ±0.04; to be confirmed by the full GPU viscosity case).
+#: time, now ``INNER_FRICTION_SLOPE``) = 1.117: 1.42/1.117 = 1.27 (CPU quick box, ±0.04; to be confirmed
+#: by the full GPU viscosity case).
 #: Configurations not measured get 1 (uncalibrated),
 #: which the parameter report says.
 VISCOSITY_CALIBRATION = {("lucy", 9.0): 1.27}

@@ -465,6 +465,15 @@ def default_rows(spacing_um: float, row_shift_um: float) -> int:
     return int(math.ceil(2.0 * spacing_um / row_shift_um - 1e-9))
 
 
+def scene_rows_target(scene) -> int:
+    """The rows a scene's cell run goes to at most: ``run.rows``, else 2n (:func:`default_rows`); 0 without
+    a row shift (no lanes to cross, no verdict)."""
+    g = scene.geometry
+    if g.row_shift_um <= 0.0:
+        return 0
+    return scene.run.rows or default_rows(g.spacing_um, g.row_shift_um)
+
+
 def verdict(x_um, y_um, post_centre_xy, spacing_um: float, row_shift_um: float, rows_target: int = 0,
             zigzag_periods: int = 1) -> Verdict:
     """The run's verdict from the unwrapped centroid track (pure numpy; the sweep reuses it).

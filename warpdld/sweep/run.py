@@ -105,26 +105,18 @@ def batch_key(scene) -> str:
     return json.dumps(d, sort_keys=True, default=str)
 
 
-def row_target(scene) -> int:
-    """The rows a point runs to at most: ``run.rows``, else 2n (n = λ/Δλ; 0 without a row shift)."""
-    from ..analysis.dld_cell import default_rows
-
-    g = scene.geometry
-    if scene.run.rows:
-        return int(scene.run.rows)
-    return default_rows(g.spacing_um, g.row_shift_um) if g.row_shift_um > 0 else 0
-
-
 def batches(points_and_dirs, size: int, workspace: str) -> list[tuple[str, list[str]]]:
     """The points grouped by ``batch_key`` into batches of at most ``size``, inside a group the longest
-    first (``row_target`` descending, then grid order): a batch runs until its last replica is decided,
+    first (``analysis.dld_cell.scene_rows_target`` descending, then grid order): a batch runs until its last replica is decided,
     so points of one row budget (one Δλ) go together and few slots idle frozen. Each batch's directory
     (its checkpoint and log) is named by its points, so a rerun finds it again."""
     import hashlib
 
+    from ..analysis.dld_cell import scene_rows_target
+
     groups: dict[str, list[tuple[int, int, str]]] = {}
     for k, (scene, d) in enumerate(points_and_dirs):
-        groups.setdefault(batch_key(scene), []).append((-row_target(scene), k, d))
+        groups.setdefault(batch_key(scene), []).append((-scene_rows_target(scene), k, d))
     out = []
     for group in groups.values():
         members = [d for _, _, d in sorted(group)]
