@@ -160,6 +160,7 @@ def is_due(step_counter: wp.array(dtype=wp.int32), interval: int) -> bool:
 def reflect_at_surfaces(
     particle_type: wp.array(dtype=wp.int32),
     particle_replica: wp.array(dtype=wp.int32),
+    replica_active: wp.array(dtype=wp.int32),
     solids: Solids,
     box: Box,
     # outputs
@@ -172,9 +173,9 @@ def reflect_at_surfaces(
     the concave corner between two solids. counters[0] += particles found inside; counters[1] +=
     particles still inside after four mirrorings, then put 1e-4 µm outside along the normal (expected 0)."""
     i = wp.tid()
-    if particle_type[i] == WALL:
-        return
     rep = particle_replica[i]
+    if particle_type[i] == WALL or replica_active[rep] == 0:  # a frozen replica does not move
+        return
     solids = replica_solids(solids, box, rep)
     box = replica_box(box, rep)
     xi = x[i]
@@ -270,6 +271,7 @@ def accumulate_wall_bins(
     v: wp.array(dtype=wp.vec3),
     particle_type: wp.array(dtype=wp.int32),
     particle_replica: wp.array(dtype=wp.int32),
+    replica_active: wp.array(dtype=wp.int32),
     solids: Solids,
     bins: WallBins,
     box: Box,
@@ -287,6 +289,8 @@ def accumulate_wall_bins(
     if not is_fluid(particle_type[i]) or not is_due(step_counter, interval):
         return
     rep = particle_replica[i]
+    if replica_active[rep] == 0:
+        return
     b, layer, d, n, s = wall_bin(x[i], rep, solids, bins, box)
     if b < 0:
         return
@@ -307,6 +311,7 @@ def update_shear_forces(
     gain: float,
     velocity_quantum: float,
     length_quantum: float,
+    replica_active: wp.array(dtype=wp.int32),
     step_counter: wp.array(dtype=wp.int32),
     interval: int,
     # outputs
@@ -317,11 +322,14 @@ def update_shear_forces(
     squares, each component) to the mean velocities of its layers; the no-slip target of an inner
     layer is the fit with its intercept c0 replaced by the surface's velocity u_s (0 for resting
     walls), u_s + c1 d + c2 d², and its force moves by gain × (target − mean) (Fedosov & Karniadakis
-    2009: F ← F + C (v_target − v)). Clears the sums."""
+    2009: F ← F + C (v_target − v)). Clears the sums. A frozen replica's forces and sums stay as they
+    are (its window may hold samples from before the freeze)."""
     t = wp.tid()
     if not is_due(step_counter, interval):
         return
     cells = bins.patch_dims[0] * bins.patch_dims[1] * bins.patch_dims[2]
+    if replica_active[t / (cells * SURFACE_COUNT)] == 0:
+        return
     u_surface = surface_velocity[(t / cells) % SURFACE_COUNT]  # t = (replica, surface, patch cell)
     first = t * bins.layers
     m = wp.mat33()
@@ -366,6 +374,7 @@ def update_density_forces(
     samples: wp.array(dtype=wp.int64),
     number_density: float,
     replica_gain: wp.array(dtype=float),
+    replica_active: wp.array(dtype=wp.int32),
     step_counter: wp.array(dtype=wp.int32),
     interval: int,
     # outputs
@@ -376,12 +385,16 @@ def update_density_forces(
     """One thread per (replica, surface, density layer): the layer's number density n_k (count /
     samples / layer volume) moves the normal force by gain × (n_k/n − 1): a layer denser than the bulk
     is pushed away from the wall, a depleted one towards it (Fedosov & Karniadakis' boundary pressure
-    force, made adaptive; gain per replica, its fluid's m c²). Clears the counts."""
+    force, made adaptive; gain per replica, its fluid's m c²). Clears the counts. A frozen replica's
+    forces stay as they are (it sampled nothing)."""
     t = wp.tid()
     if not is_due(step_counter, interval):
         return
     s = (t / bins.density_layers) % SURFACE_COUNT
-    gain = replica_gain[t / (bins.density_layers * SURFACE_COUNT)]
+    rep = t / (bins.density_layers * SURFACE_COUNT)
+    if replica_active[rep] == 0:
+        return
+    gain = replica_gain[rep]
     volume = layer_volume[s * bins.density_layers + t % bins.density_layers]
     if volume > 0.0 and samples[0] > wp.int64(0):
         n_k = float(density_counts[t]) / (float(samples[0]) * volume)
@@ -395,6 +408,7 @@ def apply_wall_forces(
     x: wp.array(dtype=wp.vec3),
     particle_type: wp.array(dtype=wp.int32),
     particle_replica: wp.array(dtype=wp.int32),
+    replica_active: wp.array(dtype=wp.int32),
     solids: Solids,
     bins: WallBins,
     box: Box,
@@ -406,9 +420,9 @@ def apply_wall_forces(
     """f += the tangential part of the shear force of the particle's bin plus the normal density force
     of its density layer, for fluid particles within the cutoff (the inner layers)."""
     i = wp.tid()
-    if not is_fluid(particle_type[i]):
-        return
     rep = particle_replica[i]
+    if not is_fluid(particle_type[i]) or replica_active[rep] == 0:  # a frozen replica's forces are unused
+        return
     b, layer, d, n, s = wall_bin(x[i], rep, solids, bins, box)
     if b < 0 or layer >= bins.inner_layers:
         return
@@ -445,6 +459,7 @@ def accumulate_fluid_pressure(
     pressure_terms: wp.array(dtype=wp.vec2),
     particle_type: wp.array(dtype=wp.int32),
     particle_replica: wp.array(dtype=wp.int32),
+    replica_active: wp.array(dtype=wp.int32),
     quantum: float,
     step_counter: wp.array(dtype=wp.int32),
     interval: int,
@@ -456,6 +471,8 @@ def accumulate_fluid_pressure(
     if not is_fluid(particle_type[i]) or not is_due(step_counter, interval):
         return
     r = particle_replica[i]
+    if replica_active[r] == 0:  # a frozen replica's window stays empty: its controller holds
+        return
     wp.atomic_add(sums, r, 0, fixed_point(pressure_terms[i][0], quantum))
     wp.atomic_add(sums, r, 1, wp.int64(1))
 
@@ -463,15 +480,17 @@ def accumulate_fluid_pressure(
 @wp.kernel
 def update_wall_pressure(
     quantum: float,
+    replica_active: wp.array(dtype=wp.int32),
     step_counter: wp.array(dtype=wp.int32),
     interval: int,
     # outputs
     sums: wp.array2d(dtype=wp.int64),
     wall_pressure_term: wp.array(dtype=float),
 ):
-    """One thread per replica: the walls' p/d² ← the fluid's mean over the window. Clears the sums."""
+    """One thread per replica: the walls' p/d² ← the fluid's mean over the window. Clears the sums. A
+    frozen replica holds its term (and its window's samples from before the freeze)."""
     r = wp.tid()
-    if not is_due(step_counter, interval):
+    if not is_due(step_counter, interval) or replica_active[r] == 0:
         return
     cnt = sums[r, 1]
     if cnt > wp.int64(0):
@@ -485,6 +504,7 @@ def accumulate_replica_velocity(
     v: wp.array(dtype=wp.vec3),
     particle_type: wp.array(dtype=wp.int32),
     particle_replica: wp.array(dtype=wp.int32),
+    replica_active: wp.array(dtype=wp.int32),
     velocity_quantum: float,
     step_counter: wp.array(dtype=wp.int32),
     interval: int,
@@ -496,6 +516,8 @@ def accumulate_replica_velocity(
     if not is_fluid(particle_type[i]) or not is_due(step_counter, interval):
         return
     r = particle_replica[i]
+    if replica_active[r] == 0:  # a frozen replica's window stays empty: its controller holds
+        return
     vi = v[i]
     for c in range(3):
         wp.atomic_add(sums, r, c, fixed_point(vi[c], velocity_quantum))
@@ -506,6 +528,7 @@ def accumulate_replica_velocity(
 def update_lateral_force(
     velocity_quantum: float,
     replica_gains: wp.array(dtype=wp.vec2),
+    replica_active: wp.array(dtype=wp.int32),
     step_counter: wp.array(dtype=wp.int32),
     interval: int,
     # outputs
@@ -516,11 +539,11 @@ def update_lateral_force(
 ):
     """One thread per replica: PI control of the body force along y that holds the mean fluid velocity
     along y at zero: F_y = I − k_p ⟨u_y⟩ with I ← I − k_i ⟨u_y⟩ per update (replica_gains[r] =
-    (k_p, k_i) [k_BT τ/µm²]). Clears the sums."""
+    (k_p, k_i) [k_BT τ/µm²]). Clears the sums. A frozen replica holds its force."""
     r = wp.tid()
     proportional_gain = replica_gains[r][0]
     integral_gain = replica_gains[r][1]
-    if not is_due(step_counter, interval):
+    if not is_due(step_counter, interval) or replica_active[r] == 0:
         return
     cnt = sums[r, 3]
     if cnt > wp.int64(0):

@@ -77,17 +77,28 @@ def test_each_replica_is_bitwise_its_run_alone(alone, flows):
         assert (s["Ca"], s["row_shift_um"], s["seed"], s["bitwise_alone"]) == (ca, shift, seed, True)
         assert s["verdict_decided"] is False and s["rows_crossed"] == 0 and s["I_d"] is None
         assert s["u_rbc_um_s"] > 0.0 and s["u_rbc_over_U_ave"] > 0.0  # carried downstream by the flow
-    # a frozen replica (decided, in a sweep) stands still; the other runs on as alone, bit for bit
+    # a frozen replica (decided, in a sweep) stands still, and so do its walls' adaptive forces and
+    # drive through their updates; the other runs on as alone, bit for bit
     alone[1].run(20)  # to the batch's step
     batch.freeze(0)
     frozen = batch.replica_particles(0)
-    x0 = batch.sim.state.particle_x.numpy()[frozen]
-    batch.sim.run(20)
-    alone[1].run(20)
+    w = batch.walls
+
+    def wall_state(r):
+        return (w.wall_shear_force.numpy().reshape(2, -1, 3)[r], w.wall_density_force.numpy().reshape(2, -1)[r],
+                w.wall_pressure_term.numpy()[r], batch.sim.model.replica_body_force.numpy()[r])
+
+    x0, walls0 = batch.sim.state.particle_x.numpy()[frozen], wall_state(0)
+    n = max(w.settings.update_interval, w.settings.lateral_interval) + 1  # at least one of each update
+    batch.sim.run(n)
+    alone[1].run(n)
     assert np.array_equal(batch.sim.state.particle_x.numpy()[frozen], x0)
+    assert [np.array_equal(a, b) for a, b in zip(wall_state(0), walls0)] == [True] * 4
     idx = batch.replica_particles(1)
     for name in ("particle_x", "particle_v"):
         assert np.array_equal(getattr(alone[1].state, name).numpy(), getattr(batch.sim.state, name).numpy()[idx])
+    assert np.array_equal(alone[1].walls.wall_density_force.numpy(), w.wall_density_force.numpy().reshape(2, -1)[1])
+    assert np.array_equal(alone[1].model.replica_body_force.numpy()[0], batch.sim.model.replica_body_force.numpy()[1])
 
 
 def test_replicas_of_different_contrast_share_a_batch_and_are_bitwise_alone(flows):

@@ -67,9 +67,11 @@ def run_lateral_controller(model, state, gain: float):
     mean = wp.zeros(model.replica_count, dtype=wp.vec3)
     quantum = 2.0**-20
     wp.launch(kw.accumulate_replica_velocity, model.particle_count,
-              inputs=[state.particle_v, model.particle_type, model.particle_replica, quantum, counter, 1],
+              inputs=[state.particle_v, model.particle_type, model.particle_replica, model.replica_active, quantum,
+                      counter, 1],
               outputs=[sums])
-    wp.launch(kw.update_lateral_force, model.replica_count, inputs=[quantum, wp.array([(gain, 0.0)] * model.replica_count, dtype=wp.vec2), counter, 1],
+    gains = wp.array([(gain, 0.0)] * model.replica_count, dtype=wp.vec2)
+    wp.launch(kw.update_lateral_force, model.replica_count, inputs=[quantum, gains, model.replica_active, counter, 1],
               outputs=[sums, integral, mean, model.replica_body_force])
     return mean.numpy()
 

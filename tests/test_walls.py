@@ -77,7 +77,9 @@ def test_reflection_leaves_no_particle_inside():
     va = wp.array(v, dtype=wp.vec3)
     counters = wp.zeros(2, dtype=wp.int64)
     types = wp.array(np.full(len(x), FLUID_OUTER, np.int32), dtype=wp.int32)
-    wp.launch(kw.reflect_at_surfaces, len(x), inputs=[types, wp.zeros(len(x), dtype=wp.int32), g.solids(), g.box()], outputs=[xa, va, counters])
+    wp.launch(kw.reflect_at_surfaces, len(x),
+              inputs=[types, wp.zeros(len(x), dtype=wp.int32), wp.ones(1, dtype=wp.int32), g.solids(), g.box()],
+              outputs=[xa, va, counters])
     d1, _, _ = g.signed_distance(xa.numpy())
     assert np.all(d1 >= 0)
     assert counters.numpy()[0] == inside.sum() > 100
@@ -193,10 +195,12 @@ def test_adaptive_forces_move_against_slip_and_density_error():
     counter = wp.zeros(1, dtype=wp.int32)  # step 0: every update is due
     rs = kw.SURFACE_COUNT
     wp.launch(kw.update_density_forces, rs * b.density_layers,
-              inputs=[b, w.layer_volume, w.samples, params.number_density, w.replica_density_gain, counter, 1],
+              inputs=[b, w.layer_volume, w.samples, params.number_density, w.replica_density_gain,
+                      wp.ones(1, dtype=wp.int32), counter, 1],
               outputs=[w.wall_density_counts, w.wall_density_force, w.layer_density])
     wp.launch(kw.update_shear_forces, rs * w.patch_cells, inputs=[b, w.surface_velocity, w.shear_gain,
-                                                                   w.velocity_quantum, 2**-24, counter, 1],
+                                                                   w.velocity_quantum, 2**-24,
+                                                                   wp.ones(1, dtype=wp.int32), counter, 1],
               outputs=[w.wall_bin_sums, w.wall_shear_force])
     shear = w.wall_shear_force.numpy()[: b.inner_layers]
     # target c1 d + c2 d² = 2 d: each inner layer is pushed back by gain × slip

@@ -5,17 +5,20 @@ Usage:
     python3 tools/bench_batch.py scenes/dld_rbc.toml --device cuda:0 --replicas 1 4 16 64 --steps 2000
     python3 tools/bench_batch.py scenes/dld_rbc.toml --device cpu --replicas 1 2 --steps 10 --warmup 2
     python3 tools/bench_batch.py scenes/dld_rbc.toml --device cuda:0 --replicas 16 --viscosity-ratios 1 5
+    python3 tools/bench_batch.py scenes/dld_rbc.toml --device cuda:0 --replicas 8 16 --frozen 8
 
 The replicas are the scene at ``--seeds`` different seeds (each built as its run alone starts it,
 without the flow-only pre-run: throughput, not physics), cycled to R; distinct seeds make the
 replicas need their Verlet rebuilds at different steps, as a sweep's points do. ``--viscosity-ratios``
 gives seed k the contrast C of entry k mod their count (a batch of mixed C: the contrast branch of
 the force pass and heavier cytosol in some replicas; default the scene's C for all; R = 1 is seed 0,
-the first entry's C, so the "vs 1 replica" ratio includes the contrast branch's cost). Per R: build the
-batch, run ``--warmup`` steps (compilation, graph capture), then time ``--steps`` steps with a device
-sync at both ends. Rows per hour = R × 3600 × steps/s ÷ steps per post passage (the run job's
-number for the scene: λ/(U_ave dt)). Prints one JSON line per R and a Markdown table with card, date
-and command, for docs/benchmarks.md.
+the first entry's C, so the "vs 1 replica" ratio includes the contrast branch's cost). ``--frozen K``
+freezes the last K replicas of each batch larger than K after the warm-up (``Batch.freeze``, as a
+sweep does to its decided points): R with K frozen against R − K shows what a frozen replica still
+costs. Per R: build the batch, run ``--warmup`` steps (compilation, graph capture), then time
+``--steps`` steps with a device sync at both ends. Rows per hour = active replicas × 3600 × steps/s
+÷ steps per post passage (the run job's number for the scene: λ/(U_ave dt)). Prints one JSON line
+per R and a Markdown table with card, date and command, for docs/benchmarks.md.
 """
 import argparse
 import datetime
@@ -36,6 +39,7 @@ def main(argv=None) -> int:
     ap.add_argument("--steps", type=int, default=2000)
     ap.add_argument("--warmup", type=int, default=200)
     ap.add_argument("--viscosity-ratios", type=float, nargs="+", default=[])
+    ap.add_argument("--frozen", type=int, default=0)
     ap.add_argument("-o", dest="overrides", action="append", default=[])
     args = ap.parse_args(argv)
     from warpdld.cli import tool_device
@@ -45,6 +49,9 @@ def main(argv=None) -> int:
         if value <= 0:
             print(f"bench_batch: {key}: got {value}, expected > 0", file=sys.stderr)
             return 2
+    if args.frozen < 0:
+        print(f"bench_batch: --frozen: got {args.frozen}, expected >= 0", file=sys.stderr)
+        return 2
     if args.seeds < len(args.viscosity_ratios):
         print(f"bench_batch: --seeds: got {args.seeds}, expected >= {len(args.viscosity_ratios)} (one seed per "
               "--viscosity-ratios entry at least)", file=sys.stderr)
@@ -72,6 +79,9 @@ def main(argv=None) -> int:
         batch = Batch([runs[k % len(runs)] for k in range(R)], args.device)
         sim = batch.sim
         sim.run(args.warmup)
+        frozen = args.frozen if R > args.frozen else 0
+        for r in range(R - frozen, R):
+            batch.freeze(r)
         wp.synchronize_device(args.device)
         builds = sim.neighbours.builds
         t0 = time.perf_counter()
@@ -80,24 +90,27 @@ def main(argv=None) -> int:
         seconds = time.perf_counter() - t0
         rate = args.steps / seconds
         per = passages(runs[0].scene, runs[0].meta, rate)
-        rows.append({"replicas": R, "device": args.device, "device_name": wp.get_device(args.device).name,
+        rows.append({"replicas": R, "frozen": frozen, "device": args.device,
+                     "device_name": wp.get_device(args.device).name,
                      "particles": sim.model.particle_count, "steps": args.steps, "seconds": seconds,
                      "steps_per_s": rate, "particle_steps_per_s": rate * sim.model.particle_count,
                      "steps_per_post_passage": per["steps_per_post_passage"],
-                     "rows_per_hour": R * per["post_passages_per_hour"], "list_builds": sim.neighbours.builds - builds,
+                     "rows_per_hour": (R - frozen) * per["post_passages_per_hour"],
+                     "list_builds": sim.neighbours.builds - builds,
                      "substeps": batch.substeps,
                      "viscosity_ratios": sorted({r.scene.cells.viscosity_ratio for r in batch.runs})})
         print(json.dumps(rows[-1]), flush=True)
         del batch, sim
-    base = rows[0]["rows_per_hour"] / rows[0]["replicas"] if rows[0]["replicas"] == 1 else None
+    base = rows[0]["rows_per_hour"] if rows[0]["replicas"] == 1 else None
     print(f"{datetime.date.today()}  {rows[0]['device_name']}  warp {wp.config.version}  python "
           f"{platform.python_version()}  command: python3 {' '.join(sys.argv)}")
-    print("| replicas | particles | steps/s | particle-steps/s | post rows per hour | vs 1 replica | list builds |")
-    print("|---|---|---|---|---|---|---|")
+    print("| replicas | frozen | particles | steps/s | particle-steps/s | post rows per hour | vs 1 replica | "
+          "list builds |")
+    print("|---|---|---|---|---|---|---|---|")
     for r in rows:
         ratio = f"{r['rows_per_hour'] / base:.3g}×" if base else "—"
-        print(f"| {r['replicas']} | {r['particles']} | {r['steps_per_s']:.4g} | {r['particle_steps_per_s']:.4g} | "
-              f"{r['rows_per_hour']:.4g} | {ratio} | {r['list_builds']} |")
+        print(f"| {r['replicas']} | {r['frozen']} | {r['particles']} | {r['steps_per_s']:.4g} | "
+              f"{r['particle_steps_per_s']:.4g} | {r['rows_per_hour']:.4g} | {ratio} | {r['list_builds']} |")
     return 0
 
 

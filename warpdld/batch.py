@@ -207,9 +207,10 @@ class Batch:
 
     def freeze(self, r: int):
         """Stop advancing replica r (decided): its particles are no longer integrated or bounced and its
-        density and pair forces are skipped, so the batch's step costs less; the others are unchanged,
-        bit for bit (``Model.replica_active``; host write, between ``Simulation.run`` calls). Its wall
-        and membrane forces (a few thousand threads of the batch's step) are still evaluated, unused."""
+        density, pair and wall terms (reflection, adaptive forces and their sampling, controllers) are
+        skipped, so the batch's step costs less; the others are unchanged, bit for bit
+        (``Model.replica_active``; host write, between ``Simulation.run`` calls). Its membrane's
+        outer-step forces (a thousand threads per cell) are still evaluated, unused."""
         active = self.sim.model.replica_active.numpy()
         active[r] = 0
         self.sim.model.replica_active.assign(active)

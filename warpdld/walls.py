@@ -198,15 +198,16 @@ class Walls:
     def reflect_at_walls(self, sim):
         """After the position update: no moving particle stays inside a solid."""
         m, s = sim.model, sim.state
-        wp.launch(kw.reflect_at_surfaces, m.particle_count, inputs=[m.particle_type, m.particle_replica, self.solids, m.box],
+        wp.launch(kw.reflect_at_surfaces, m.particle_count,
+                  inputs=[m.particle_type, m.particle_replica, m.replica_active, self.solids, m.box],
                   outputs=[s.particle_x, s.particle_v, self.reflections], device=self.device)
 
     def apply_wall_forces(self, sim):
         """After the pair forces: add the adaptive shear and density forces to particle_f."""
         m, s = sim.model, sim.state
         wp.launch(kw.apply_wall_forces, m.particle_count,
-                  inputs=[s.particle_x, m.particle_type, m.particle_replica, self.solids, self.bins, m.box,
-                          self.wall_shear_force, self.wall_density_force],
+                  inputs=[s.particle_x, m.particle_type, m.particle_replica, m.replica_active, self.solids, self.bins,
+                          m.box, self.wall_shear_force, self.wall_density_force],
                   outputs=[s.particle_f], device=self.device)
 
     def update_drive(self, sim):
@@ -217,31 +218,33 @@ class Walls:
         vq, lq = self.velocity_quantum, _LENGTH_QUANTUM
         wp.launch(kw.count_samples, 1, inputs=[counter, st.sample_interval, 0], outputs=[self.samples], device=dev)
         wp.launch(kw.accumulate_wall_bins, n,
-                  inputs=[s.particle_x, s.particle_v, m.particle_type, m.particle_replica, self.solids,
-                          self.bins, m.box, vq, lq, counter, st.sample_interval],
+                  inputs=[s.particle_x, s.particle_v, m.particle_type, m.particle_replica, m.replica_active,
+                          self.solids, self.bins, m.box, vq, lq, counter, st.sample_interval],
                   outputs=[self.wall_bin_sums, self.wall_density_counts], device=dev)
         rs = self.replica_count * kw.SURFACE_COUNT
         wp.launch(kw.update_density_forces, rs * self.bins.density_layers,
                   inputs=[self.bins, self.layer_volume, self.samples, self.params.number_density,
-                          self.replica_density_gain, counter, st.update_interval],
+                          self.replica_density_gain, m.replica_active, counter, st.update_interval],
                   outputs=[self.wall_density_counts, self.wall_density_force, self.layer_density], device=dev)
         wp.launch(kw.update_shear_forces, rs * self.patch_cells,
-                  inputs=[self.bins, self.surface_velocity, self.shear_gain, vq, lq, counter, st.update_interval],
+                  inputs=[self.bins, self.surface_velocity, self.shear_gain, vq, lq, m.replica_active, counter,
+                          st.update_interval],
                   outputs=[self.wall_bin_sums, self.wall_shear_force], device=dev)
         wp.launch(kw.reset_samples, 1, inputs=[counter, st.update_interval], outputs=[self.samples], device=dev)
         if st.match_wall_pressure:
             wp.launch(kw.accumulate_fluid_pressure, n,
-                      inputs=[sim.pressure_terms, m.particle_type, m.particle_replica, _PRESSURE_QUANTUM, counter,
-                              st.sample_interval], outputs=[self.pressure_sums], device=dev)
+                      inputs=[sim.pressure_terms, m.particle_type, m.particle_replica, m.replica_active,
+                              _PRESSURE_QUANTUM, counter, st.sample_interval], outputs=[self.pressure_sums], device=dev)
             wp.launch(kw.update_wall_pressure, self.replica_count,
-                      inputs=[_PRESSURE_QUANTUM, counter, st.update_interval],
+                      inputs=[_PRESSURE_QUANTUM, m.replica_active, counter, st.update_interval],
                       outputs=[self.pressure_sums, self.wall_pressure_term], device=dev)
         if self.zero_lateral_flux:
             wp.launch(kw.accumulate_replica_velocity, n,
-                      inputs=[s.particle_v, m.particle_type, m.particle_replica, vq, counter, st.sample_interval],
+                      inputs=[s.particle_v, m.particle_type, m.particle_replica, m.replica_active, vq, counter,
+                              st.sample_interval],
                       outputs=[self.drive_sums], device=dev)
             wp.launch(kw.update_lateral_force, self.replica_count,
-                      inputs=[vq, self.lateral_gains, counter, st.lateral_interval],
+                      inputs=[vq, self.lateral_gains, m.replica_active, counter, st.lateral_interval],
                       outputs=[self.drive_sums, self.drive_integral, self.drive_mean_velocity,
                                m.replica_body_force], device=dev)
 
