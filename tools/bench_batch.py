@@ -16,7 +16,8 @@ the first entry's C, so the "vs 1 replica" ratio includes the contrast branch's 
 freezes the last K replicas of each batch larger than K after the warm-up (``Batch.freeze``, as a
 sweep does to its decided points): R with K frozen against R − K shows what a frozen replica still
 costs. Per R: build the batch, run ``--warmup`` steps (compilation, graph capture), then time
-``--steps`` steps with a device sync at both ends. Rows per hour = active replicas × 3600 × steps/s
+``--steps`` steps with a device sync at both ends; particle-steps count the active replicas'
+particles. Rows per hour = active replicas × 3600 × steps/s
 ÷ steps per post passage (the run job's number for the scene: λ/(U_ave dt)). Prints one JSON line
 per R and a Markdown table with card, date and command, for docs/benchmarks.md.
 """
@@ -90,10 +91,12 @@ def main(argv=None) -> int:
         seconds = time.perf_counter() - t0
         rate = args.steps / seconds
         per = passages(runs[0].scene, runs[0].meta, rate)
+        active = sum(len(batch.replica_particles(r)) for r in range(R - frozen))
         rows.append({"replicas": R, "frozen": frozen, "device": args.device,
                      "device_name": wp.get_device(args.device).name,
-                     "particles": sim.model.particle_count, "steps": args.steps, "seconds": seconds,
-                     "steps_per_s": rate, "particle_steps_per_s": rate * sim.model.particle_count,
+                     "particles": sim.model.particle_count, "active_particles": active, "steps": args.steps,
+                     "seconds": seconds,
+                     "steps_per_s": rate, "particle_steps_per_s": rate * active,
                      "steps_per_post_passage": per["steps_per_post_passage"],
                      "rows_per_hour": (R - frozen) * per["post_passages_per_hour"],
                      "list_builds": sim.neighbours.builds - builds,
