@@ -1,10 +1,10 @@
 #!/usr/bin/env bash
 # The GPU rows that docs/benchmarks.md and docs/validation.md wait for, in priority order, each
 # time-boxed, on one card in one call: HEAD's flow-only and RBC step beside an old commit's, the
-# batched-replica table, the graph-capture test, the step profile, the yardstick, the cell in fluid
+# batched-replica table (R = 1, 4, 16, 64), the graph-capture test, the step profile, the yardstick, the cell in fluid
 # at full size, batch = alone bitwise on CUDA, the 1e6-particle fluid step.
 #   tools/run_gpu_rows.sh OUT_DIR [OLD_TREE [YARDSTICK]]
-# The time boxes add up to 575 s, inside one 600 s device call.
+# The time boxes add up to 580 s, inside one 600 s device call.
 # OLD_TREE: a snapshot of the old commit (git archive 360e475 | tar -x -C OLD_TREE), run with its
 # own tools; YARDSTICK: ../shared/tools/yardstick_sdpd.py (copied where ../shared is not reachable).
 set -u
@@ -15,14 +15,14 @@ mkdir -p "$out"
 log=$out/rows.log
 quiet() { grep -v -e "^Module" -e "^Warp" -e "^   "; }
 { nvidia-smi --query-gpu=name,driver_version --format=csv; date -u; git log --oneline -1 2>/dev/null || cat COMMIT; } | tee "$log"
-timeout 90 python3 tools/bench_scene.py scenes/dld_flow.toml scenes/dld_rbc.toml --device cuda:0 --steps 1500 --warmup 150 > "$out/bench_scene.raw" 2>&1
+timeout 75 python3 tools/bench_scene.py scenes/dld_flow.toml scenes/dld_rbc.toml --device cuda:0 --steps 1200 --warmup 150 > "$out/bench_scene.raw" 2>&1
 echo "kernel modules: $(grep -c '(compiled)' "$out/bench_scene.raw") compiled, $(grep -c '(cached)' "$out/bench_scene.raw") from the cache" | tee -a "$log"
 quiet < "$out/bench_scene.raw" | tail -6 | tee -a "$log"
 if [ -n "$old" ]; then
   echo "old tree $old: $(cat "$old/COMMIT" 2>/dev/null)" | tee -a "$log"
   (cd "$old" && PYTHONPATH="${PYTHONPATH%%:*}:$PWD" timeout 70 python3 tools/bench_scene.py scenes/dld_flow.toml scenes/dld_rbc.toml --device cuda:0 --steps 800 --warmup 100 2>&1 | quiet | tail -6) | tee -a "$log"
 fi
-timeout 100 python3 tools/bench_batch.py scenes/dld_rbc.toml --device cuda:0 --replicas 1 4 16 --seeds 2 --steps 300 --warmup 60 2>&1 | quiet | tail -8 | tee -a "$log"
+timeout 120 python3 tools/bench_batch.py scenes/dld_rbc.toml --device cuda:0 --replicas 1 4 16 64 --seeds 2 --steps 200 --warmup 40 2>&1 | quiet | tail -9 | tee -a "$log"
 WARPDLD_TEST_DEVICE=cuda:0 timeout 60 python3 -m pytest -q -p no:cacheprovider tests/test_graph_capture.py 2>&1 | tail -2 | tee -a "$log"
 timeout 40 python3 tools/profile_step.py scenes/dld_rbc.toml --device cuda:0 --warmup 30 --steps 20 2>&1 | quiet | tail -25 | tee "$out/profile_rbc.txt"
 [ -f "$yardstick" ] && timeout 25 python3 "$yardstick" 1000000 list cuda:0 100 2>&1 | tail -3 | tee -a "$log"
