@@ -117,7 +117,8 @@ def test_reports_weigh_each_particle_and_state_the_cells_inertia(cells_at_contra
     v = rng.normal(size=(3000, 3)) / np.sqrt(mass)[:, None]
     _, _, _, meta = cells_at_contrast["c1"]
     row = velocity_stats(v, mass, 10, meta["params"], meta["units"])
-    expected = (mass[:, None] * (v - v.mean(0)) ** 2).sum() / (3.0 * 3000)
+    v_cm = (mass[:, None] * v).sum(0) / mass.sum()  # no positions: one bin, about its mass-weighted mean
+    expected = (mass[:, None] * (v - v_cm) ** 2).sum() / (3.0 * (3000 - 1))
     assert row["temperature_kT"] == pytest.approx(expected / meta["params"].kT, rel=1e-12)
     ratios = {}
     for key in ("c1", "matched"):

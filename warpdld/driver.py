@@ -80,6 +80,9 @@ MIN_STALL_TIMEOUT_S = 600.0
 #: Bytes per particle of one checkpoint (state, model, list reference) and the headroom asked for.
 _CHECKPOINT_BYTES_PER_PARTICLE = 120
 _MIN_FREE_BYTES = 64 * 2**20
+# the report temperature's bins [µm]: the driven flow's velocity varies by ≈ 0.1 % of the thermal
+# speed across one (paper cell, u_max = 1000 µm/s), against ≈ 0.6 % across the whole cell
+THERMAL_BIN_UM = 1.0
 
 
 def derived_numbers(scene, meta, flow=None) -> dict:
@@ -224,12 +227,37 @@ class _Stop:
             signal.signal(s, h)
 
 
-def velocity_stats(v: np.ndarray, mass: np.ndarray, step: int, params, units) -> dict:
+def thermal_kinetic(v: np.ndarray, mass: np.ndarray, x: np.ndarray | None = None, box_um=None,
+                    bin_um: float = THERMAL_BIN_UM) -> float:
+    """The kinetic temperature [energy] of velocities ``v`` [n, 3] with masses ``mass`` [n] about the
+    local flow: in each cubic bin of about ``bin_um`` (positions ``x`` [n, 3] µm wrapped into the box
+    of lengths ``box_um``; whole bins per box length) the mass-weighted mean velocity ū_b is taken off,
+    and Σ m |v − ū_b|² / 3(n − bins) counts the three degrees of freedom each bin's mean takes
+    (the unbiased estimator: E Σ_b m |v − ū_b|² = 3 k_BT (n_b − 1)). Without ``x``: one bin."""
+    n = len(v)
+    if x is None:
+        key = np.zeros(n, np.int64)
+    else:
+        lengths = np.asarray(box_um, np.float64)
+        bins = np.maximum(1, np.round(lengths / bin_um)).astype(np.int64)
+        ijk = np.minimum((np.mod(x, lengths) / (lengths / bins)).astype(np.int64), bins - 1)
+        key = (ijk[:, 0] * bins[1] + ijk[:, 1]) * bins[2] + ijk[:, 2]
+    used, key = np.unique(key, return_inverse=True)
+    weight = np.bincount(key, weights=mass, minlength=len(used))
+    mean = np.stack([np.bincount(key, weights=mass * v[:, a], minlength=len(used)) for a in range(3)], axis=1)
+    mean /= weight[:, None]
+    return float((mass * ((v - mean[key]) ** 2).sum(axis=1)).sum() / (3.0 * (n - len(used))))
+
+
+def velocity_stats(v: np.ndarray, mass: np.ndarray, step: int, params, units, x: np.ndarray | None = None,
+                   box_um=None) -> dict:
     """The report's time, temperature and mean velocity of moving particles' velocities ``v`` [n, 3]
     and masses ``mass`` [n] (float64, sim units): the run job's and each batched replica's
-    (``sweep.batch_point``). The temperature is ⟨m |v − ⟨v⟩|²⟩/3 (the flow's profile included)."""
+    (``sweep.batch_point``). The temperature is about the local flow (``thermal_kinetic``: 1 µm bins
+    of positions ``x`` [n, 3] µm in the box ``box_um``; without ``x`` about the mean velocity, the
+    flow's profile included)."""
     mean_v = v.mean(axis=0)
-    kinetic = (mass * ((v - mean_v) ** 2).sum(axis=1)).mean() / 3.0
+    kinetic = thermal_kinetic(v, mass, x, box_um)
     return {"time_s": step * params.dt * units.time_s, "temperature_kT": kinetic / params.kT,
             **{f"mean_v{a}_um_s": mean_v[k] * units.velocity_m_s * 1e6 for k, a in enumerate("xyz")}}
 
@@ -240,7 +268,8 @@ def _stats_row(sim, units, params, cell_vertices=None) -> dict:
     types = sim.model.particle_type.numpy()
     moving = types != WALL
     row = velocity_stats(sim.state.particle_v.numpy()[moving].astype(np.float64),
-                         sim.model.particle_mass.numpy()[moving].astype(np.float64), sim.step_count, params, units)
+                         sim.model.particle_mass.numpy()[moving].astype(np.float64), sim.step_count, params, units,
+                         sim.state.particle_x.numpy()[moving].astype(np.float64), sim.model.box_lengths)
     row["density_max_over_n"] = float(sim.state.particle_density.numpy()[moving].max() / params.number_density)
     if sim.walls is not None:
         w = sim.walls.report(sim)

@@ -57,12 +57,15 @@ def _replica_stats(sim, runs, step: int, x: np.ndarray) -> list[dict]:
     m = sim.model
     types, replica = m.particle_type.numpy(), m.particle_replica.numpy()
     v = sim.state.particle_v.numpy().astype(np.float64)
+    positions = sim.state.particle_x.numpy().astype(np.float64)
     mass = m.particle_mass.numpy().astype(np.float64)
+    lengths = m.box_lengths
     rows = []
     for r, run in enumerate(runs):
         centre = x[r].mean(axis=0)
         mine = (replica == r) & (types != WALL)
-        rows.append({**velocity_stats(v[mine], mass[mine], step, run.meta["params"], run.meta["units"]),
+        rows.append({**velocity_stats(v[mine], mass[mine], step, run.meta["params"], run.meta["units"],
+                                      positions[mine], lengths),
                      **{f"cell_{a}_um": centre[k] for k, a in enumerate("xyz")}})
     return rows
 
