@@ -17,7 +17,8 @@ freezes the last K replicas of each batch larger than K after the warm-up (``Bat
 sweep does to its decided points): R with K frozen against R − K shows what a frozen replica still
 costs. Per R: build the batch, run ``--warmup`` steps (compilation, graph capture), then time
 ``--steps`` steps with a device sync at both ends; particle-steps count the active replicas'
-particles. Rows per hour = active replicas × 3600 × steps/s
+particles. On CUDA the batch's device memory (Warp's memory pool, after the warm-up) is reported too:
+how many replicas fit on a card. Rows per hour = active replicas × 3600 × steps/s
 ÷ steps per post passage (the run job's number for the scene: λ/(U_ave dt)). Prints one JSON line
 per R and a Markdown table with card, date and command, for docs/benchmarks.md.
 """
@@ -75,11 +76,14 @@ def main(argv=None) -> int:
     except InputError as e:
         print(f"bench_batch: {e}", file=sys.stderr)
         return 2
+    pooled = wp.get_device(args.device).is_cuda and wp.is_mempool_enabled(args.device)
     rows = []
     for R in args.replicas:
+        used_before = wp.get_mempool_used_mem_current(args.device) if pooled else 0
         batch = Batch([runs[k % len(runs)] for k in range(R)], args.device)
         sim = batch.sim
         sim.run(args.warmup)
+        memory = (wp.get_mempool_used_mem_current(args.device) - used_before) / 2**30 if pooled else None
         frozen = args.frozen if R > args.frozen else 0
         for r in range(R - frozen, R):
             batch.freeze(r)
@@ -100,7 +104,7 @@ def main(argv=None) -> int:
                      "steps_per_post_passage": per["steps_per_post_passage"],
                      "rows_per_hour": (R - frozen) * per["post_passages_per_hour"],
                      "list_builds": sim.neighbours.builds - builds,
-                     "substeps": batch.substeps,
+                     "substeps": batch.substeps, "batch_memory_gib": memory,
                      "viscosity_ratios": sorted({r.scene.cells.viscosity_ratio for r in batch.runs})})
         print(json.dumps(rows[-1]), flush=True)
         del batch, sim
@@ -108,12 +112,13 @@ def main(argv=None) -> int:
     print(f"{datetime.date.today()}  {rows[0]['device_name']}  warp {wp.config.version}  python "
           f"{platform.python_version()}  command: python3 {' '.join(sys.argv)}")
     print("| replicas | frozen | particles | steps/s | particle-steps/s | post rows per hour | vs 1 replica | "
-          "list builds |")
-    print("|---|---|---|---|---|---|---|---|")
+          "list builds | memory [GiB] |")
+    print("|---|---|---|---|---|---|---|---|---|")
     for r in rows:
         ratio = f"{r['rows_per_hour'] / base:.3g}×" if base else "—"
         print(f"| {r['replicas']} | {r['frozen']} | {r['particles']} | {r['steps_per_s']:.4g} | "
-              f"{r['particle_steps_per_s']:.4g} | {r['rows_per_hour']:.4g} | {ratio} | {r['list_builds']} |")
+              f"{r['particle_steps_per_s']:.4g} | {r['rows_per_hour']:.4g} | {ratio} | {r['list_builds']} | "
+              f"{'—' if r['batch_memory_gib'] is None else format(r['batch_memory_gib'], '.3g')} |")
     return 0
 
 
