@@ -80,8 +80,9 @@ MIN_STALL_TIMEOUT_S = 600.0
 #: Bytes per particle of one checkpoint (state, model, list reference) and the headroom asked for.
 _CHECKPOINT_BYTES_PER_PARTICLE = 120
 _MIN_FREE_BYTES = 64 * 2**20
-# the report temperature's bins [µm]: the driven flow's velocity varies by ≈ 0.1 % of the thermal
-# speed across one (paper cell, u_max = 1000 µm/s), against ≈ 0.6 % across the whole cell
+# the report temperature's bins [µm]: the driven profile's spread inside one adds ≲ 0.1 % to k_BT in the
+# paper's cell at u_max = 1000 µm/s (≈ 0.6 % about the cell's mean velocity), and bins down to 0.5 µm
+# add no bias of their own (tools/check_report_temperature.py, docs/output.md)
 THERMAL_BIN_UM = 1.0
 
 
@@ -233,7 +234,8 @@ def thermal_kinetic(v: np.ndarray, mass: np.ndarray, x: np.ndarray | None = None
     local flow: in each cubic bin of about ``bin_um`` (positions ``x`` [n, 3] µm wrapped into the box
     of lengths ``box_um``; whole bins per box length) the mass-weighted mean velocity ū_b is taken off,
     and Σ m |v − ū_b|² / 3(n − bins) counts the three degrees of freedom each bin's mean takes
-    (the unbiased estimator: E Σ_b m |v − ū_b|² = 3 k_BT (n_b − 1)). Without ``x``: one bin."""
+    (the unbiased estimator: E Σ_b m |v − ū_b|² = 3 k_BT (n_b − 1)). Without ``x``, or when every
+    particle has a bin of its own: one bin."""
     n = len(v)
     if x is None:
         key = np.zeros(n, np.int64)
@@ -243,6 +245,8 @@ def thermal_kinetic(v: np.ndarray, mass: np.ndarray, x: np.ndarray | None = None
         ijk = np.minimum((np.mod(x, lengths) / (lengths / bins)).astype(np.int64), bins - 1)
         key = (ijk[:, 0] * bins[1] + ijk[:, 1]) * bins[2] + ijk[:, 2]
     used, key = np.unique(key, return_inverse=True)
+    if len(used) == n and n > 1:
+        return thermal_kinetic(v, mass)
     weight = np.bincount(key, weights=mass, minlength=len(used))
     mean = np.stack([np.bincount(key, weights=mass * v[:, a], minlength=len(used)) for a in range(3)], axis=1)
     mean /= weight[:, None]
