@@ -6,9 +6,9 @@ the bins must read k_BT where the plain estimate reads the profile too, and smal
 Usage:
     python3 tools/check_report_temperature.py [--density 3.0] [--samples 12] [--every 25] [--device cpu]
 
-The cell is the tiny DLD cell of ``tools/compile_cuda.py`` (λ = 16 µm, D = 5 µm, the paper's u_max),
-after a 400-step flow-only pre-run; one sample every ``--every`` steps. Prints mean ± standard error
-per estimate.
+The cell is ``scenes/dld_rbc.toml`` made small as the tests make it (λ = 16 µm, D = 5 µm, cutoff 1.5 µm;
+the scene's Δλ = 2.4 µm and u_max), after a 400-step flow-only pre-run; one sample every ``--every``
+steps. Prints mean ± standard error per estimate.
 """
 import argparse
 import sys
