@@ -238,19 +238,20 @@ def thermal_kinetic(v: np.ndarray, mass: np.ndarray, x: np.ndarray | None = None
     particle has a bin of its own: one bin."""
     n = len(v)
     if x is None:
-        key = np.zeros(n, np.int64)
+        key, bin_count = np.zeros(n, np.int64), 1
     else:
         lengths = np.asarray(box_um, np.float64)
         bins = np.maximum(1, np.round(lengths / bin_um)).astype(np.int64)
         ijk = np.minimum((np.mod(x, lengths) / (lengths / bins)).astype(np.int64), bins - 1)
-        key = (ijk[:, 0] * bins[1] + ijk[:, 1]) * bins[2] + ijk[:, 2]
-    used, key = np.unique(key, return_inverse=True)
-    if len(used) == n and n > 1:
+        key, bin_count = (ijk[:, 0] * bins[1] + ijk[:, 1]) * bins[2] + ijk[:, 2], int(bins.prod())
+    # bincount over every bin of the box, not np.unique: no sort (a batch report does this per replica)
+    weight = np.bincount(key, weights=mass, minlength=bin_count)
+    used = int(np.count_nonzero(weight))
+    if used == n and n > 1:
         return thermal_kinetic(v, mass)
-    weight = np.bincount(key, weights=mass, minlength=len(used))
-    mean = np.stack([np.bincount(key, weights=mass * v[:, a], minlength=len(used)) for a in range(3)], axis=1)
-    mean /= weight[:, None]
-    return float((mass * ((v - mean[key]) ** 2).sum(axis=1)).sum() / (3.0 * (n - len(used))))
+    mean = np.stack([np.bincount(key, weights=mass * v[:, a], minlength=bin_count) for a in range(3)], axis=1)
+    mean /= np.where(weight > 0, weight, 1.0)[:, None]
+    return float((mass * ((v - mean[key]) ** 2).sum(axis=1)).sum() / (3.0 * (n - used)))
 
 
 def velocity_stats(v: np.ndarray, mass: np.ndarray, step: int, params, units, x: np.ndarray | None = None,
