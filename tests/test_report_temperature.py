@@ -43,3 +43,22 @@ def test_the_estimator_is_unbiased_with_few_particles_per_bin():
         estimates.append(thermal_kinetic(v, mass, x, BOX, bin_um=THERMAL_BIN_UM))
     mean = np.mean(estimates)
     assert mean == pytest.approx(1.0, abs=4 * np.std(estimates) / np.sqrt(len(estimates)))
+
+
+def test_grouped_replicas_report_their_temperatures_alone_bit_for_bit():
+    """A batch's report bins all replicas in one pass (``group_thermal_kinetic``); each replica's value
+    is its own particles' ``thermal_kinetic``, in array order, bit for bit, also for a replica whose
+    particles each have a bin of their own (the one-bin fallback) and for an empty one (NaN)."""
+    from warpdld.driver import group_thermal_kinetic
+
+    rng = np.random.default_rng(11)
+    x, mass, v = thermal_sample(40_000, rng)
+    group = rng.integers(0, 3, len(v))
+    group[:4] = 3  # replica 3: four particles in four distant bins
+    x[:4] = [[1.0, 1.0, 1.0], [10.0, 10.0, 5.0], [20.0, 20.0, 2.0], [30.0, 30.0, 8.0]]
+    grouped = group_thermal_kinetic(v, mass, group, 5, x, BOX)
+    for g in range(4):
+        mine = group == g
+        assert grouped[g] == thermal_kinetic(v[mine], mass[mine], x[mine], BOX), g
+    assert grouped[3] == thermal_kinetic(v[:4], mass[:4])  # the fallback: one bin
+    assert np.isnan(grouped[4])

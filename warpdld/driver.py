@@ -236,35 +236,60 @@ def thermal_kinetic(v: np.ndarray, mass: np.ndarray, x: np.ndarray | None = None
     and Σ m |v − ū_b|² / 3(n − bins) counts the three degrees of freedom each bin's mean takes
     (the unbiased estimator: E Σ_b m |v − ū_b|² = 3 k_BT (n_b − 1)). Without ``x``, or when every
     particle has a bin of its own: one bin."""
-    n = len(v)
+    return float(group_thermal_kinetic(v, mass, np.zeros(len(v), np.int64), 1, x, box_um, bin_um)[0])
+
+
+def group_thermal_kinetic(v: np.ndarray, mass: np.ndarray, group: np.ndarray, groups: int,
+                          x: np.ndarray | None = None, box_um=None, bin_um: float = THERMAL_BIN_UM) -> np.ndarray:
+    """``thermal_kinetic`` of each group g < ``groups`` of the particles (``group`` [n] int: a batch's
+    replicas), all in one pass of ``np.bincount`` over (group, bin) keys: no per-group masks, no sort.
+    Every sum runs over a group's particles in array order, so a group's value does not depend on the
+    other groups (a batched replica reports its run alone's temperature, bit for bit)."""
+    group = np.asarray(group, np.int64)
     if x is None:
-        key, bin_count = np.zeros(n, np.int64), 1
+        bin_of, bin_count = np.zeros(len(v), np.int64), 1
     else:
         lengths = np.asarray(box_um, np.float64)
         bins = np.maximum(1, np.round(lengths / bin_um)).astype(np.int64)
         ijk = np.minimum((np.mod(x, lengths) / (lengths / bins)).astype(np.int64), bins - 1)
-        key, bin_count = (ijk[:, 0] * bins[1] + ijk[:, 1]) * bins[2] + ijk[:, 2], int(bins.prod())
-    # bincount over every bin of the box, not np.unique: no sort (a batch report does this per replica)
-    weight = np.bincount(key, weights=mass, minlength=bin_count)
-    used = int(np.count_nonzero(weight))
-    if used == n and n > 1:
-        return thermal_kinetic(v, mass)
-    mean = np.stack([np.bincount(key, weights=mass * v[:, a], minlength=bin_count) for a in range(3)], axis=1)
+        bin_of, bin_count = (ijk[:, 0] * bins[1] + ijk[:, 1]) * bins[2] + ijk[:, 2], int(bins.prod())
+    n = np.bincount(group, minlength=groups)
+    energy, weight = _deviation_energy(v, mass, group * bin_count + bin_of, groups * bin_count)
+    used = np.count_nonzero(weight.reshape(groups, bin_count), axis=1)
+    own_bins = (used == n) & (n > 1)
+    if own_bins.any():  # one bin where every particle has a bin of its own
+        energy = np.where(own_bins[group], _deviation_energy(v, mass, group, groups)[0], energy)
+    energy = np.bincount(group, weights=energy, minlength=groups)
+    dof = 3.0 * (n - np.where(own_bins, 1, used))
+    return np.divide(energy, dof, out=np.full(groups, np.nan), where=dof > 0)
+
+
+def _deviation_energy(v: np.ndarray, mass: np.ndarray, key: np.ndarray, keys: int):
+    """Per particle m |v − ū_key|² (ū_key the mass-weighted mean velocity of its key) and the mass of
+    each key [keys]."""
+    weight = np.bincount(key, weights=mass, minlength=keys)
+    mean = np.stack([np.bincount(key, weights=mass * v[:, a], minlength=keys) for a in range(3)], axis=1)
     mean /= np.where(weight > 0, weight, 1.0)[:, None]
-    return float((mass * ((v - mean[key]) ** 2).sum(axis=1)).sum() / (3.0 * (n - used)))
+    return mass * ((v - mean[key]) ** 2).sum(axis=1), weight
 
 
 def velocity_stats(v: np.ndarray, mass: np.ndarray, step: int, params, units, x: np.ndarray | None = None,
-                   box_um=None) -> dict:
+                   box_um=None, group: np.ndarray | None = None, groups: int = 1):
     """The report's time, temperature and mean velocity of moving particles' velocities ``v`` [n, 3]
     and masses ``mass`` [n] (float64, sim units): the run job's and each batched replica's
-    (``sweep.batch_point``). The temperature is about the local flow (``thermal_kinetic``: 1 µm bins
-    of positions ``x`` [n, 3] µm in the box ``box_um``; without ``x`` about the mean velocity, the
-    flow's profile included)."""
-    mean_v = v.mean(axis=0)
-    kinetic = thermal_kinetic(v, mass, x, box_um)
-    return {"time_s": step * params.dt * units.time_s, "temperature_kT": kinetic / params.kT,
-            **{f"mean_v{a}_um_s": mean_v[k] * units.velocity_m_s * 1e6 for k, a in enumerate("xyz")}}
+    (``sweep.batch_point``: ``group`` [n] the replica of each particle, one dict per replica of
+    ``groups``; without ``group``, one dict). The temperature is about the local flow
+    (``group_thermal_kinetic``: 1 µm bins of positions ``x`` [n, 3] µm in the box ``box_um``; without
+    ``x`` about the mean velocity, the flow's profile included). Sums run in array order per group."""
+    grouped = group is not None
+    group = np.asarray(group, np.int64) if grouped else np.zeros(len(v), np.int64)
+    kinetic = group_thermal_kinetic(v, mass, group, groups, x, box_um)
+    n = np.maximum(np.bincount(group, minlength=groups), 1)
+    mean_v = np.stack([np.bincount(group, weights=v[:, a], minlength=groups) for a in range(3)], axis=1) / n[:, None]
+    rows = [{"time_s": step * params.dt * units.time_s, "temperature_kT": kinetic[g] / params.kT,
+             **{f"mean_v{a}_um_s": mean_v[g, k] * units.velocity_m_s * 1e6 for k, a in enumerate("xyz")}}
+            for g in range(groups)]
+    return rows if grouped else rows[0]
 
 
 def _stats_row(sim, units, params, cell_vertices=None) -> dict:

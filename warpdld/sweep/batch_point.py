@@ -49,24 +49,20 @@ def _open_output(point_dir: str, run, derived: dict, sim, r: int, resume_step: i
 
 
 def _replica_stats(sim, runs, step: int, x: np.ndarray) -> list[dict]:
-    """Per replica, the run job's report scalars of its own moving particles (``driver.velocity_stats``)
-    and its cell's centre (``x``: unwrapped vertices [R, V, 3] µm)."""
+    """Per replica, the run job's report scalars of its own moving particles (``driver.velocity_stats``,
+    all replicas in one grouped pass) and its cell's centre (``x``: unwrapped vertices [R, V, 3] µm)."""
     from ..driver import velocity_stats
     from ..kernels.particle_types import WALL
 
     m = sim.model
-    types, replica = m.particle_type.numpy(), m.particle_replica.numpy()
-    v = sim.state.particle_v.numpy().astype(np.float64)
-    positions = sim.state.particle_x.numpy().astype(np.float64)
-    mass = m.particle_mass.numpy().astype(np.float64)
-    lengths = m.box_lengths
-    rows = []
-    for r, run in enumerate(runs):
-        centre = x[r].mean(axis=0)
-        mine = (replica == r) & (types != WALL)
-        rows.append({**velocity_stats(v[mine], mass[mine], step, run.meta["params"], run.meta["units"],
-                                      positions[mine], lengths),
-                     **{f"cell_{a}_um": centre[k] for k, a in enumerate("xyz")}})
+    moving = m.particle_type.numpy() != WALL
+    run = runs[0]  # the replicas of a batch share dt and the units
+    rows = velocity_stats(sim.state.particle_v.numpy()[moving].astype(np.float64),
+                          m.particle_mass.numpy()[moving].astype(np.float64), step, run.meta["params"],
+                          run.meta["units"], sim.state.particle_x.numpy()[moving].astype(np.float64), m.box_lengths,
+                          group=m.particle_replica.numpy()[moving], groups=len(runs))
+    for r, row in enumerate(rows):
+        row.update({f"cell_{a}_um": c for a, c in zip("xyz", x[r].mean(axis=0))})
     return rows
 
 
