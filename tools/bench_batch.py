@@ -80,9 +80,16 @@ def main(argv=None) -> int:
     rows = []
     for R in args.replicas:
         used_before = wp.get_mempool_used_mem_current(args.device) if pooled else 0
-        batch = Batch([runs[k % len(runs)] for k in range(R)], args.device)
-        sim = batch.sim
-        sim.run(args.warmup)
+        try:
+            batch = Batch([runs[k % len(runs)] for k in range(R)], args.device)
+            sim = batch.sim
+            sim.run(args.warmup)
+        except (RuntimeError, MemoryError) as e:  # a batch too large for the card: say so, measure the others
+            batch = sim = None
+            rows.append({"replicas": R, "device": args.device, "device_name": wp.get_device(args.device).name,
+                         "error": f"{type(e).__name__}: {e}"})
+            print(json.dumps(rows[-1]), flush=True)
+            continue
         memory = (wp.get_mempool_used_mem_current(args.device) - used_before) / 2**30 if pooled else None
         frozen = args.frozen if R > args.frozen else 0
         for r in range(R - frozen, R):
@@ -108,13 +115,16 @@ def main(argv=None) -> int:
                      "viscosity_ratios": sorted({r.scene.cells.viscosity_ratio for r in batch.runs})})
         print(json.dumps(rows[-1]), flush=True)
         del batch, sim
-    base = rows[0]["rows_per_hour"] if rows[0]["replicas"] == 1 else None
+    base = rows[0].get("rows_per_hour") if rows[0]["replicas"] == 1 else None
     print(f"{datetime.date.today()}  {rows[0]['device_name']}  warp {wp.config.version}  python "
           f"{platform.python_version()}  command: python3 {' '.join(sys.argv)}")
     print("| replicas | frozen | particles | steps/s | particle-steps/s | post rows per hour | vs 1 replica | "
           "list builds | memory [GiB] |")
     print("|---|---|---|---|---|---|---|---|---|")
     for r in rows:
+        if "error" in r:
+            print(f"| {r['replicas']} | — | — | — | — | — | — | — | {r['error'][:60]} |")
+            continue
         ratio = f"{r['rows_per_hour'] / base:.3g}×" if base else "—"
         print(f"| {r['replicas']} | {r['frozen']} | {r['particles']} | {r['steps_per_s']:.4g} | "
               f"{r['particle_steps_per_s']:.4g} | {r['rows_per_hour']:.4g} | {ratio} | {r['list_builds']} | "
