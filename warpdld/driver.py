@@ -292,14 +292,22 @@ def velocity_stats(v: np.ndarray, mass: np.ndarray, step: int, params, units, x:
     return rows if grouped else rows[0]
 
 
+def moving_velocity_stats(sim, moving: np.ndarray, params, units, groups: int | None = None):
+    """``velocity_stats`` of the simulation's moving particles now (``moving`` [N] bool: the particles
+    that are not walls), from host copies in float64: one dict, or with ``groups`` one per replica. The
+    run job and a batch both report through here, so a batched replica's row is its run alone's."""
+    m, s = sim.model, sim.state
+    host = lambda a: a.numpy()[moving].astype(np.float64)  # noqa: E731
+    group = None if groups is None else m.particle_replica.numpy()[moving]
+    return velocity_stats(host(s.particle_v), host(m.particle_mass), sim.step_count, params, units,
+                          host(s.particle_x), m.box_lengths, group=group, groups=groups or 1)
+
+
 def _stats_row(sim, units, params, cell_vertices=None) -> dict:
     """Scalars of one report (host copies of the moving particles); ``cell_vertices`` [n, 3] µm: the
     cell's unwrapped vertices of this report (with a cell)."""
-    types = sim.model.particle_type.numpy()
-    moving = types != WALL
-    row = velocity_stats(sim.state.particle_v.numpy()[moving].astype(np.float64),
-                         sim.model.particle_mass.numpy()[moving].astype(np.float64), sim.step_count, params, units,
-                         sim.state.particle_x.numpy()[moving].astype(np.float64), sim.model.box_lengths)
+    moving = sim.model.particle_type.numpy() != WALL
+    row = moving_velocity_stats(sim, moving, params, units)
     row["density_max_over_n"] = float(sim.state.particle_density.numpy()[moving].max() / params.number_density)
     if sim.walls is not None:
         w = sim.walls.report(sim)

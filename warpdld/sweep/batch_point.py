@@ -48,19 +48,15 @@ def _open_output(point_dir: str, run, derived: dict, sim, r: int, resume_step: i
     return new_output(path, run.scene, run.meta, derived, run.flow_info, sim.cells.unwrapped_vertices(sim)[r])
 
 
-def _replica_stats(sim, runs, step: int, x: np.ndarray) -> list[dict]:
-    """Per replica, the run job's report scalars of its own moving particles (``driver.velocity_stats``,
+def _replica_stats(sim, runs, x: np.ndarray) -> list[dict]:
+    """Per replica, the run job's report scalars of its own moving particles (``driver.moving_velocity_stats``,
     all replicas in one grouped pass) and its cell's centre (``x``: unwrapped vertices [R, V, 3] µm)."""
-    from ..driver import velocity_stats
+    from ..driver import moving_velocity_stats
     from ..kernels.particle_types import WALL
 
-    m = sim.model
-    moving = m.particle_type.numpy() != WALL
+    moving = sim.model.particle_type.numpy() != WALL
     run = runs[0]  # the replicas of a batch share dt and the units
-    rows = velocity_stats(sim.state.particle_v.numpy()[moving].astype(np.float64),
-                          m.particle_mass.numpy()[moving].astype(np.float64), step, run.meta["params"],
-                          run.meta["units"], sim.state.particle_x.numpy()[moving].astype(np.float64), m.box_lengths,
-                          group=m.particle_replica.numpy()[moving], groups=len(runs))
+    rows = moving_velocity_stats(sim, moving, run.meta["params"], run.meta["units"], groups=len(runs))
     for r, row in enumerate(rows):
         row.update({f"cell_{a}_um": c for a, c in zip("xyz", x[r].mean(axis=0))})
     return rows
@@ -137,7 +133,7 @@ def run_batch_points(batch_dir: str, point_dirs: list[str], device: str, flow_ca
             x = batch.cells.unwrapped_vertices(sim)
             if not np.all(np.isfinite(x)):
                 raise RuntimeError(f"a non-finite membrane position by step {step}")
-            stats = _replica_stats(sim, runs, step, x)
+            stats = _replica_stats(sim, runs, x)
             for r, writer in enumerate(writers):
                 if finished[r]:
                     continue
