@@ -28,4 +28,6 @@ def test_every_module_of_the_rbc_run_compiles_for_sm90(tmp_path):
     # the SDPD density and force kernels of the cell's variant, the membrane, bounce and walls
     assert summary["modules_compiled"] >= 15
     cubins = {p.name.split("_")[1] for p in tmp_path.rglob("*.sm90.cubin")}
+    # where WARP_CACHE_PATH=tmp_path makes this Warp look for them: tmp_path/<version>/<module>/
+    assert all(p.relative_to(tmp_path).parts[0] == wp.config.version for p in tmp_path.rglob("*.sm90.cubin"))
     assert {"density", "force"} <= cubins and summary["warpdld_path"] == str(ROOT / "warpdld")

@@ -238,6 +238,11 @@ def test_cell_run_uses_the_prerun_flow_for_ca_and_resumes_bit_exactly(tmp_path, 
     assert not analysis["cell_verdict_decided"] and 0.0 < analysis["cell_u_rbc_over_U_ave"] < 2.0
     events = [json.loads(line)["event"] for line in open(tmp_path / "full" / "log.jsonl")]
     assert events[0] == "start" and events.count("report") == 2 and events[-1] == "end"
+    # each report places the cell: its centroid and its mean u along x since the start, from the track
+    reports = [r for r in map(json.loads, open(tmp_path / "full" / "log.jsonl")) if r["event"] == "report"]
+    track = load_checkpoint(str(tmp_path / "full" / "checkpoint.ckpt"))[0]["verdict/track"]
+    assert len(track) == 3 and (reports[-1]["x_um"], reports[-1]["y_um"]) == (track[-1, 1], track[-1, 2])
+    assert reports[-1]["u_rbc_um_s"] == pytest.approx((track[-1, 1] - track[0, 1]) / (track[-1, 0] - track[0, 0]))
 
     assert _run(scene, tmp_path / "part", "--flow-cache", cache, "-o", "run.steps=10") == 0
     assert "pre-run loaded from" in capsys.readouterr().out

@@ -80,6 +80,9 @@ def test_batched_sweep_gives_the_unbatched_summaries_and_files(sweep_file, unbat
         stats, alone = read_group(_out(workspace, name), "stats"), read_group(_out(alone_workspace, name), "stats")
         for column in ("step", "time_s", "temperature_kT", "mean_vx_um_s", "cell_x_um", "cell_y_um"):
             assert np.array_equal(stats[column], alone[column]), (name, column)
+        # the log's reports place the cell as the run job's do
+        cell = [{k: r[k] for k in ("step", "x_um", "y_um", "u_rbc_um_s")} for r in _reports(workspace, name)]
+        assert len(cell) == 6 and cell == [{k: r[k] for k in cell[0]} for r in _reports(alone_workspace, name)]
     assert main(["plot", _out(workspace, "Ca0.05_dl1"), "--out", str(tmp_path / "png")]) == 0
     assert any(p.suffix == ".png" for p in (tmp_path / "png").iterdir())
     assert main(["export-usd", _out(workspace, "Ca0.05_dl1"), "--out", str(tmp_path / "cell.usda")]) == 0
@@ -118,6 +121,11 @@ def test_killed_batch_resumes_to_the_same_summaries(sweep_file, unbatched, tmp_p
     for name in unbatched:  # each file cut back to the checkpoint and continued: no row lost or doubled
         assert np.array_equal(read_group(_out(workspace, name), "fields/cell")["vertices_um"],
                               read_group(_out(alone_workspace, name), "fields/cell")["vertices_um"]), name
+
+
+def _reports(workspace, point):
+    path = os.path.join(workspace, ws.POINTS_DIR, point, ws.OUT_DIR, "log.jsonl")
+    return [r for r in map(json.loads, open(path)) if r["event"] == "report"]
 
 
 def _physics(summaries):

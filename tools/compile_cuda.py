@@ -10,8 +10,8 @@ RBC cell) is built on the CPU (a DLD cell at a tiny size, with the same kernel v
 ``wp.static`` flags follow the scene's kinds of particles) and stepped, so that its unique-module
 kernels exist; then every Warp module then known (the package's kernel files, the scenes' unique
 kernels, Warp's own utilities) is compiled for ``sm_ARCH``. ``--cache DIR`` writes the CUDA binaries
-in Warp's kernel-cache layout (``WARP_CACHE_PATH=DIR`` on the GPU machine may reuse them; a module
-whose hash differs there is compiled there as usual). Prints one line per failing module, a JSON
+in Warp's kernel-cache layout, under ``DIR/<warp version>/`` where ``WARP_CACHE_PATH=DIR`` makes Warp
+look (a GPU machine then reuses them; a module whose hash differs there is compiled there as usual). Prints one line per failing module, a JSON
 summary, and exits 1 when any module failed to compile.
 """
 import argparse
@@ -79,7 +79,10 @@ def main(argv=None) -> int:
     import_all()
     for s in args.scenes:
         exercise(s, args.steps)  # CPU kernels from the usual cache
-    wp.config.kernel_cache_dir = args.cache or tempfile.mkdtemp(prefix="warpdld-cuda-")
+    # WARP_CACHE_PATH=DIR makes Warp (>= 1.20) read DIR/<version>/, so the binaries go there
+    wp.config.kernel_cache_dir = os.path.join(args.cache or tempfile.mkdtemp(prefix="warpdld-cuda-"),
+                                              wp.config.version)
+    os.makedirs(wp.config.kernel_cache_dir, exist_ok=True)
 
     from warp._src.context import user_modules
 

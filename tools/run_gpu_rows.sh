@@ -4,7 +4,7 @@
 # batched-replica table (R = 1, 4, 16, 64), the graph-capture test, the step profile, the yardstick, the cell in fluid
 # at full size, batch = alone bitwise on CUDA, the 1e6-particle fluid step.
 #   tools/run_gpu_rows.sh OUT_DIR [OLD_TREE [YARDSTICK]]
-# The time boxes add up to 580 s, inside one 600 s device call.
+# The time boxes add up to 700 s; go_a.sh cuts the whole at 545 s, so the last rows may not come.
 # OLD_TREE: a snapshot of the old commit (git archive 360e475 | tar -x -C OLD_TREE), run with its
 # own tools; YARDSTICK: ../shared/tools/yardstick_sdpd.py (copied where ../shared is not reachable).
 set -u
@@ -26,8 +26,8 @@ timeout 120 python3 tools/bench_batch.py scenes/dld_rbc.toml --device cuda:0 --r
 WARPDLD_TEST_DEVICE=cuda:0 timeout 60 python3 -m pytest -q -p no:cacheprovider tests/test_graph_capture.py 2>&1 | tail -2 | tee -a "$log"
 timeout 40 python3 tools/profile_step.py scenes/dld_rbc.toml --device cuda:0 --warmup 30 --steps 20 2>&1 | quiet | tail -25 | tee "$out/profile_rbc.txt"
 [ -f "$yardstick" ] && timeout 25 python3 "$yardstick" 1000000 list cuda:0 100 2>&1 | tail -3 | tee -a "$log"
-timeout 50 python3 -m warpdld validate cell-in-fluid --device cuda:0 --json 2>&1 | grep '^{' | tee -a "$out/validation.jsonl" | cut -c1-160 | tee -a "$log"
-WARPDLD_TEST_DEVICE=cuda:0 timeout 60 python3 -m pytest -q -p no:cacheprovider tests/test_batch.py 2>&1 | tail -2 | tee -a "$log"
+timeout 110 python3 -m warpdld validate cell-in-fluid --device cuda:0 --json 2>&1 | grep '^{' | tee -a "$out/validation.jsonl" | cut -c1-160 | tee -a "$log"
+WARPDLD_TEST_DEVICE=cuda:0 timeout 110 python3 -m pytest -q -p no:cacheprovider tests/test_batch.py 2>&1 | tail -2 | tee -a "$log"
 timeout 40 python3 tools/bench_fluid.py --device cuda --n 1e6 --steps 200 --modes list+reorder+graph 2>&1 | tail -2 | tee -a "$log"
 timeout 40 python3 tools/profile_step.py scenes/dld_flow.toml --device cuda:0 --warmup 30 --steps 20 2>&1 | quiet | tail -16 | tee "$out/profile_flow.txt"
 date -u | tee -a "$log"

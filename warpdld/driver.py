@@ -691,6 +691,7 @@ def _run_job(scene, out_dir, device, resumed, flow_cache, log) -> int:
                         progress.update(temperature_kT=row["temperature_kT"], mean_vx_um_s=row["mean_vx_um_s"])
                     if cells is not None:
                         track = np.vstack([track, [s * derived["dt_s"], *cell_vertices.mean(axis=0)[:2]]])
+                        progress.update(track_progress(track))
                     if judged:
                         decision = verdict(track[:, 1], track[:, 2], meta["geometry"].post_centre_um, g.spacing_um,
                                            g.row_shift_um, rows_target, zigzag_periods=1 if scene.run.verdict else 0)
@@ -809,6 +810,16 @@ def verdict_progress(decision) -> dict:
     d = decision.displacement
     return {"rows": decision.rows, "rows_target": decision.rows_target, "lane_switches": decision.lane_switches,
             "I_d": float(d.i_d) if d is not None and decision.rows > 0 else None, "mode": decision.mode}
+
+
+def track_progress(track) -> dict:
+    """The cell's fields of a report record (``log.jsonl``) from its unwrapped centroid track [n, 3]
+    (time [s], x, y [µm]): the centroid now, and its mean velocity along x since the track began, so
+    that a cell that lags the flow or is held at a post shows in the log long before its verdict."""
+    t = np.asarray(track, np.float64).reshape(-1, 3)
+    elapsed = t[-1, 0] - t[0, 0]
+    return {"x_um": float(t[-1, 1]), "y_um": float(t[-1, 2]),
+            "u_rbc_um_s": float((t[-1, 1] - t[0, 1]) / elapsed) if elapsed > 0.0 else None}
 
 
 def write_cell_summary(writer: H5Writer, scene, meta, triangles, track, decision, derived) -> dict:

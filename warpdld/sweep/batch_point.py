@@ -84,7 +84,7 @@ def run_batch_points(batch_dir: str, point_dirs: list[str], device: str, flow_ca
     """Run (or resume) the points of one batch; see the module docstring."""
     from ..batch import Batch, build_replica, replica_verdict
     from ..cli import _init_warp, resolve_device
-    from ..driver import _json_log, _Stop, derived_numbers, run_length, verdict_progress
+    from ..driver import _json_log, _Stop, derived_numbers, run_length, track_progress, verdict_progress
     from ..errors import InputError
     from ..io.checkpoint import load_checkpoint, save_checkpoint
     from ..scene import load_scene
@@ -168,7 +168,8 @@ def run_batch_points(batch_dir: str, point_dirs: list[str], device: str, flow_ca
                     if finished[r]:
                         continue
                     v = replica_verdict(run, np.asarray(tracks[r]))
-                    logs[r]({"event": "report", "step": s, "time_s": s * dt_s, **verdict_progress(v)})
+                    logs[r]({"event": "report", "step": s, "time_s": s * dt_s, **verdict_progress(v),
+                             **track_progress(tracks[r])})
                     if v.decided or (limits[r] is not None and s >= limits[r]):
                         _finish(d, batch, r, writers[r], tracks[r], v, derived[r], t0, dev, resumed, names)
                         finished[r] = True
