@@ -454,6 +454,26 @@ def reset_samples(
         samples[0] = wp.int64(0)
 
 
+#: Consecutive particles per block of the per-replica fluid sums (``accumulate_fluid_pressure``,
+#: ``accumulate_replica_velocity``), and the block's threads on CUDA (the CPU runs one per block).
+SUM_CHUNK = wp.constant(1024)
+SUM_BLOCK = 256
+
+
+def sum_blocks(particle_count: int) -> int:
+    """Blocks of a per-replica fluid sum over ``particle_count`` particles (``wp.launch_tiled`` dim)."""
+    return max(1, (int(particle_count) + int(SUM_CHUNK) - 1) // int(SUM_CHUNK))
+
+
+# Per-replica sums over the fluid. Every fluid particle adding its own int64 atomics to the same few
+# addresses serialises them (issue 15's profile, session 23 on an H200: 0.31 of the flow-only step's
+# 0.64 ms). One block sums SUM_CHUNK consecutive particles instead. A replica's particles fill one block
+# of slots (the cell order is replica-major), so all but at most R - 1 chunks lie in one replica: the
+# block finds that (wp.tile_min, wp.tile_max of the replica ids it read), sums with wp.tile_sum and adds
+# one atomic per sum. A chunk of several replicas is read again per thread, flushing at each change of
+# replica (right in any order). The sums are integers (fixed point), so either way they are exact and
+# equal to one atomic per particle.
+
 @wp.kernel
 def accumulate_fluid_pressure(
     pressure_terms: wp.array(dtype=wp.vec2),
@@ -466,15 +486,52 @@ def accumulate_fluid_pressure(
     # outputs
     sums: wp.array2d(dtype=wp.int64),
 ):
-    """Per replica: Σ p_i/d_i² of the fluid particles (fixed point, ``quantum`` k_BT µm³) and their count."""
-    i = wp.tid()
-    if not is_fluid(particle_type[i]) or not is_due(step_counter, interval):
-        return
-    r = particle_replica[i]
-    if replica_active[r] == 0:  # a frozen replica's window stays empty: its controller holds
-        return
-    wp.atomic_add(sums, r, 0, fixed_point(pressure_terms[i][0], quantum))
-    wp.atomic_add(sums, r, 1, wp.int64(1))
+    """Per replica: Σ p_i/d_i² of the fluid particles (fixed point, ``quantum`` k_BT µm³) and their
+    count. One block per SUM_CHUNK particles (``wp.launch_tiled``, dim ``sum_blocks(n)``). A frozen
+    replica's window stays empty: its controller holds."""
+    b, lane = wp.tid()
+    lanes = wp.block_dim()
+    due = is_due(step_counter, interval)
+    start = b * SUM_CHUNK
+    end = wp.min(start + SUM_CHUNK, particle_type.shape[0])
+    lo = int(2147483647)
+    hi = int(-1)
+    total = wp.int64(0)
+    count = wp.int64(0)
+    for i in range(start + lane, end, lanes):
+        ri = particle_replica[i]
+        lo = wp.min(lo, ri)
+        hi = wp.max(hi, ri)
+        if due and is_fluid(particle_type[i]) and replica_active[ri] != 0:
+            total += fixed_point(pressure_terms[i][0], quantum)
+            count += wp.int64(1)
+    lo = wp.tile_extract(wp.tile_min(wp.tile(lo)), 0)
+    hi = wp.tile_extract(wp.tile_max(wp.tile(hi)), 0)
+    if lo == hi:
+        total_sum = wp.tile_extract(wp.tile_sum(wp.tile(total)), 0)
+        count_sum = wp.tile_extract(wp.tile_sum(wp.tile(count)), 0)
+        if lane == 0 and count_sum > wp.int64(0):
+            wp.atomic_add(sums, lo, 0, total_sum)
+            wp.atomic_add(sums, lo, 1, count_sum)
+    elif due:
+        r = int(-1)
+        total = wp.int64(0)
+        count = wp.int64(0)
+        for i in range(start + lane, end, lanes):
+            ri = particle_replica[i]
+            if ri != r:
+                if count > wp.int64(0):
+                    wp.atomic_add(sums, r, 0, total)
+                    wp.atomic_add(sums, r, 1, count)
+                r = ri
+                total = wp.int64(0)
+                count = wp.int64(0)
+            if is_fluid(particle_type[i]) and replica_active[ri] != 0:
+                total += fixed_point(pressure_terms[i][0], quantum)
+                count += wp.int64(1)
+        if count > wp.int64(0):
+            wp.atomic_add(sums, r, 0, total)
+            wp.atomic_add(sums, r, 1, count)
 
 
 @wp.kernel
@@ -511,17 +568,71 @@ def accumulate_replica_velocity(
     # outputs
     sums: wp.array2d(dtype=wp.int64),
 ):
-    """Per replica: Σv_x, Σv_y, Σv_z of fluid particles (fixed point) and their count."""
-    i = wp.tid()
-    if not is_fluid(particle_type[i]) or not is_due(step_counter, interval):
-        return
-    r = particle_replica[i]
-    if replica_active[r] == 0:  # a frozen replica's window stays empty: its controller holds
-        return
-    vi = v[i]
-    for c in range(3):
-        wp.atomic_add(sums, r, c, fixed_point(vi[c], velocity_quantum))
-    wp.atomic_add(sums, r, 3, wp.int64(1))
+    """Per replica: Σv_x, Σv_y, Σv_z of fluid particles (fixed point) and their count. One block per
+    SUM_CHUNK particles (``wp.launch_tiled``, dim ``sum_blocks(n)``), as ``accumulate_fluid_pressure``."""
+    b, lane = wp.tid()
+    lanes = wp.block_dim()
+    due = is_due(step_counter, interval)
+    start = b * SUM_CHUNK
+    end = wp.min(start + SUM_CHUNK, v.shape[0])
+    lo = int(2147483647)
+    hi = int(-1)
+    sx = wp.int64(0)
+    sy = wp.int64(0)
+    sz = wp.int64(0)
+    count = wp.int64(0)
+    for i in range(start + lane, end, lanes):
+        ri = particle_replica[i]
+        lo = wp.min(lo, ri)
+        hi = wp.max(hi, ri)
+        if due and is_fluid(particle_type[i]) and replica_active[ri] != 0:
+            vi = v[i]
+            sx += fixed_point(vi[0], velocity_quantum)
+            sy += fixed_point(vi[1], velocity_quantum)
+            sz += fixed_point(vi[2], velocity_quantum)
+            count += wp.int64(1)
+    lo = wp.tile_extract(wp.tile_min(wp.tile(lo)), 0)
+    hi = wp.tile_extract(wp.tile_max(wp.tile(hi)), 0)
+    if lo == hi:
+        tx = wp.tile_extract(wp.tile_sum(wp.tile(sx)), 0)
+        ty = wp.tile_extract(wp.tile_sum(wp.tile(sy)), 0)
+        tz = wp.tile_extract(wp.tile_sum(wp.tile(sz)), 0)
+        tc = wp.tile_extract(wp.tile_sum(wp.tile(count)), 0)
+        if lane == 0 and tc > wp.int64(0):
+            wp.atomic_add(sums, lo, 0, tx)
+            wp.atomic_add(sums, lo, 1, ty)
+            wp.atomic_add(sums, lo, 2, tz)
+            wp.atomic_add(sums, lo, 3, tc)
+    elif due:
+        r = int(-1)
+        sx = wp.int64(0)
+        sy = wp.int64(0)
+        sz = wp.int64(0)
+        count = wp.int64(0)
+        for i in range(start + lane, end, lanes):
+            ri = particle_replica[i]
+            if ri != r:
+                if count > wp.int64(0):
+                    wp.atomic_add(sums, r, 0, sx)
+                    wp.atomic_add(sums, r, 1, sy)
+                    wp.atomic_add(sums, r, 2, sz)
+                    wp.atomic_add(sums, r, 3, count)
+                r = ri
+                sx = wp.int64(0)
+                sy = wp.int64(0)
+                sz = wp.int64(0)
+                count = wp.int64(0)
+            if is_fluid(particle_type[i]) and replica_active[ri] != 0:
+                vi = v[i]
+                sx += fixed_point(vi[0], velocity_quantum)
+                sy += fixed_point(vi[1], velocity_quantum)
+                sz += fixed_point(vi[2], velocity_quantum)
+                count += wp.int64(1)
+        if count > wp.int64(0):
+            wp.atomic_add(sums, r, 0, sx)
+            wp.atomic_add(sums, r, 1, sy)
+            wp.atomic_add(sums, r, 2, sz)
+            wp.atomic_add(sums, r, 3, count)
 
 
 @wp.kernel

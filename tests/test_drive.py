@@ -66,10 +66,10 @@ def run_lateral_controller(model, state, gain: float):
     integral = wp.zeros(model.replica_count, dtype=float)
     mean = wp.zeros(model.replica_count, dtype=wp.vec3)
     quantum = 2.0**-20
-    wp.launch(kw.accumulate_replica_velocity, model.particle_count,
-              inputs=[state.particle_v, model.particle_type, model.particle_replica, model.replica_active, quantum,
-                      counter, 1],
-              outputs=[sums])
+    wp.launch_tiled(kw.accumulate_replica_velocity, dim=[kw.sum_blocks(model.particle_count)],
+                    inputs=[state.particle_v, model.particle_type, model.particle_replica, model.replica_active,
+                            quantum, counter, 1],
+                    outputs=[sums], block_dim=kw.SUM_BLOCK)
     gains = wp.array([(gain, 0.0)] * model.replica_count, dtype=wp.vec2)
     wp.launch(kw.update_lateral_force, model.replica_count, inputs=[quantum, gains, model.replica_active, counter, 1],
               outputs=[sums, integral, mean, model.replica_body_force])

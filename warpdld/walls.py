@@ -232,17 +232,18 @@ class Walls:
                   outputs=[self.wall_bin_sums, self.wall_shear_force], device=dev)
         wp.launch(kw.reset_samples, 1, inputs=[counter, st.update_interval], outputs=[self.samples], device=dev)
         if st.match_wall_pressure:
-            wp.launch(kw.accumulate_fluid_pressure, n,
-                      inputs=[sim.pressure_terms, m.particle_type, m.particle_replica, m.replica_active,
-                              _PRESSURE_QUANTUM, counter, st.sample_interval], outputs=[self.pressure_sums], device=dev)
+            wp.launch_tiled(kw.accumulate_fluid_pressure, dim=[kw.sum_blocks(n)],
+                            inputs=[sim.pressure_terms, m.particle_type, m.particle_replica, m.replica_active,
+                                    _PRESSURE_QUANTUM, counter, st.sample_interval], outputs=[self.pressure_sums],
+                            block_dim=kw.SUM_BLOCK, device=dev)
             wp.launch(kw.update_wall_pressure, self.replica_count,
                       inputs=[_PRESSURE_QUANTUM, m.replica_active, counter, st.update_interval],
                       outputs=[self.pressure_sums, self.wall_pressure_term], device=dev)
         if self.zero_lateral_flux:
-            wp.launch(kw.accumulate_replica_velocity, n,
-                      inputs=[s.particle_v, m.particle_type, m.particle_replica, m.replica_active, vq, counter,
-                              st.sample_interval],
-                      outputs=[self.drive_sums], device=dev)
+            wp.launch_tiled(kw.accumulate_replica_velocity, dim=[kw.sum_blocks(n)],
+                            inputs=[s.particle_v, m.particle_type, m.particle_replica, m.replica_active, vq, counter,
+                                    st.sample_interval],
+                            outputs=[self.drive_sums], block_dim=kw.SUM_BLOCK, device=dev)
             wp.launch(kw.update_lateral_force, self.replica_count,
                       inputs=[vq, self.lateral_gains, m.replica_active, counter, st.lateral_interval],
                       outputs=[self.drive_sums, self.drive_integral, self.drive_mean_velocity,
