@@ -41,7 +41,9 @@ some particle has moved skin/2 since, so at the start of a step every pair withi
 listed: the particle and the vertex each moved < skin/2. The bounce therefore scans a particle's
 list entries that are membrane vertices within R (``j >= vertex_offset``), and tests the triangles at
 those vertices (vertex → triangle adjacency), each once: a triangle is tested from its lowest-index
-vertex within R. With the paper's mesh l ≈ 0.3–0.6 µm against a 1 µm cutoff, and D, |Δx| of order
+vertex within R, and only if the bounding box of its six corners (start and end of the step) meets
+that of the particle's path (``boxes_apart``: the cheap test that rejects most candidates; the exact
+test is half of the cell's step on an H200, session 23). With the paper's mesh l ≈ 0.3–0.6 µm against a 1 µm cutoff, and D, |Δx| of order
 1e-3 µm per step; a step with R > cutoff for some particle near a cell is counted (``counters[2]``),
 since crossings could then be missed. Only particles within the cell's reach (its largest vertex
 distance from its centre, plus the path) scan their list. The per-cell numbers come from one pass
@@ -69,6 +71,7 @@ MEMBRANE_MARGIN = wp.constant(1.0e-5)  # µm: least distance of a bounced partic
 ROUNDING = wp.constant(8.0 * 2.0**-23)  # both grow by 8 float32 ulps of the coordinates
 BARY_TOLERANCE = wp.constant(1.0e-5)  # barycentric slack: a path through an edge meets both triangles
 QUERY_MARGIN = wp.constant(1.0e-2)  # µm added to the candidate radius (covers rounding of the shifts)
+BOX_MARGIN = wp.constant(1.0e-3)  # µm added to the band in the bounding-box test: ≫ BARY_TOLERANCE × edge
 BISECTION_STEPS = 24  # halvings of a monotone piece: float32 resolution of s
 #: Fixed-point quantum of the vertex impulse sums [k_BT τ/µm].
 IMPULSE_QUANTUM = 2.0**-32
@@ -217,6 +220,24 @@ def triangle_crossing(a0: wp.vec3, b0: wp.vec3, c0: wp.vec3, a1: wp.vec3, b1: wp
 
 
 @wp.func
+def boxes_apart(a0: wp.vec3, b0: wp.vec3, c0: wp.vec3, a1: wp.vec3, b1: wp.vec3, c1: wp.vec3, p0: wp.vec3,
+                p1: wp.vec3, margin: float) -> bool:
+    """Whether the axis-aligned box of the path p0 → p1 and that of the moving triangle's six corners
+    (a0, b0, c0 → a1, b1, c1), grown by ``margin`` [µm], are apart. The triangle at every step time lies
+    in the convex hull of its corners and the particle on its path, so boxes apart mean no crossing:
+    :func:`triangle_crossing` need not run (most candidates fail here; the result is unchanged)."""
+    lo = wp.min(wp.min(wp.min(a0, b0), wp.min(c0, a1)), wp.min(b1, c1))
+    hi = wp.max(wp.max(wp.max(a0, b0), wp.max(c0, a1)), wp.max(b1, c1))
+    path_lo = wp.min(p0, p1)
+    path_hi = wp.max(p0, p1)
+    apart = bool(False)
+    for k in range(3):
+        if path_lo[k] > hi[k] + margin or path_hi[k] < lo[k] - margin:
+            apart = True
+    return apart
+
+
+@wp.func
 def near_vertex(xo: wp.vec3, m: int, vertex_offset: int, x_old: wp.array(dtype=wp.vec3),
                 vertex_cell: wp.array(dtype=wp.int32), cell_extent: wp.array(dtype=wp.vec3), reach: float,
                 box: Box) -> bool:
@@ -285,9 +306,14 @@ def earliest_listed_crossing(
             yc = x[vertex_offset + ic]
             k = nearest_image(start - xa, box)
             p0 = start + lattice_vector(-k, box)
-            s, w, sigma = triangle_crossing(xa + s_start * (ya - xa), xb + s_start * (yb - xb),
-                                            xc + s_start * (yc - xc), ya, yb, yc, p0, p0 + path, side_hint,
-                                            SIDE_BAND + rounding_length(p0))
+            a0 = xa + s_start * (ya - xa)
+            b0 = xb + s_start * (yb - xb)
+            c0 = xc + s_start * (yc - xc)
+            band = SIDE_BAND + rounding_length(p0)
+            # a contact lies within the band of the triangle (within BARY_TOLERANCE of its edges)
+            if boxes_apart(a0, b0, c0, ya, yb, yc, p0, p0 + path, band + BOX_MARGIN):
+                continue
+            s, w, sigma = triangle_crossing(a0, b0, c0, ya, yb, yc, p0, p0 + path, side_hint, band)
             if s >= 0.0:
                 s_step = s_start + s * (1.0 - s_start)
                 if s_step < best_s or (s_step == best_s and t < best_t):
