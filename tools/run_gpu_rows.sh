@@ -5,7 +5,7 @@
 # at full size, batch = alone bitwise on CUDA, the 1e6-particle fluid step.
 #   tools/run_gpu_rows.sh OUT_DIR [OLD_TREE [YARDSTICK]]
 # The time boxes add up to 700 s; go_a.sh cuts the whole at 545 s, so the last rows may not come.
-# OLD_TREE: a snapshot of the old commit (git archive 360e475 | tar -x -C OLD_TREE), run with its
+# OLD_TREE: a snapshot of the old commit (git archive d3f129a | tar -x -C OLD_TREE), run with its
 # own tools; YARDSTICK: ../shared/tools/yardstick_sdpd.py (copied where ../shared is not reachable).
 set -u
 out=${1:?usage: tools/run_gpu_rows.sh OUT_DIR [OLD_TREE [YARDSTICK]]}
