@@ -15,8 +15,8 @@ the force pass and heavier cytosol in some replicas; default the scene's C for a
 the first entry's C, so the "vs 1 replica" ratio includes the contrast branch's cost). ``--frozen K``
 freezes the last K replicas of each batch larger than K after the warm-up (``Batch.freeze``, as a
 sweep does to its decided points): R with K frozen against R − K shows what a frozen replica still
-costs. Per R: build the batch, run ``--warmup`` steps (compilation, graph capture), then time
-``--steps`` steps with a device sync at both ends; particle-steps count the active replicas'
+costs. Per R: build the batch, run ``--warmup`` steps, at least one graph block (compilation, graph
+capture), then time ``--steps`` steps with a device sync at both ends; particle-steps count the active replicas'
 particles. On CUDA the batch's device memory (Warp's memory pool, after the warm-up) is reported too:
 how many replicas fit on a card. Rows per hour = active replicas × 3600 × steps/s
 ÷ steps per post passage (the run job's number for the scene: λ/(U_ave dt)). Prints one JSON line
@@ -83,7 +83,7 @@ def main(argv=None) -> int:
         try:
             batch = Batch([runs[k % len(runs)] for k in range(R)], args.device)
             sim = batch.sim
-            sim.run(args.warmup)
+            sim.run(max(args.warmup, sim.graph_steps))  # at least one block: the graph is captured untimed
         except (RuntimeError, MemoryError) as e:  # a batch too large for the card: say so, measure the others
             batch = sim = None
             rows.append({"replicas": R, "device": args.device, "device_name": wp.get_device(args.device).name,

@@ -29,7 +29,7 @@ def bench(path: str, device: str, steps: int, warmup: int, overrides) -> dict:
     model, state, walls, meta = build(scene, device)
     sim = Simulation(model, state, meta["params"], device=device, seed=scene.run.seed, walls=walls,
                      cells=meta["cells"])
-    sim.run(warmup)
+    sim.run(max(warmup, sim.graph_steps))  # at least one block: the graph is captured untimed
     wp.synchronize_device(device)
     builds = sim.neighbours.builds
     t0 = time.perf_counter()
