@@ -45,7 +45,7 @@ def bench(n_target: float, mode: str, device: str, steps: int, warmup: int, fric
                                   seed=1)
     sim = make_simulation(model, state, params, device=device, seed=2, cell_reorder="reorder" in mode,
                           graph_steps=50 if mode.endswith("graph") else 0)
-    sim.run(warmup)
+    sim.run(max(warmup, sim.graph_steps))  # at least one block: the graph is captured untimed
     wp.synchronize_device(device)
     builds0 = sim.neighbours.builds
     t0 = time.perf_counter()
