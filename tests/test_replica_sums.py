@@ -1,7 +1,8 @@
 """The per-replica fluid sums of the drive and the walls (``kernels/walls.py``: accumulate_replica_velocity,
 accumulate_fluid_pressure), summed per block of SUM_CHUNK particles, equal one fixed-point term per fluid
 particle summed exactly: for replicas in blocks of slots (the cell order) whose bounds fall inside chunks,
-for replicas in any order, with a frozen replica (left out), and nothing on a step that is not due."""
+for replicas in any order, with a frozen replica (left out), and nothing on a step that is not due.
+Warp's default device: on a GPU machine the blocks of SUM_BLOCK threads, on the CPU one thread each."""
 import numpy as np
 import pytest
 import warp as wp
