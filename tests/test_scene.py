@@ -35,7 +35,7 @@ def test_default_scene_is_the_paper_unit_cell():
     g = s.geometry
     assert (g.kind, g.spacing_um, g.post_diameter_um, g.gap_um, g.height_um) == ("dld", 35.0, 25.0, 10.0, 10.0)
     assert s.box_um == (35.0, 35.0, 10.0)
-    assert s.cells.count == 0 and s.cells.center_um == (0.0, 17.5, 5.0)
+    assert s.cells.count == 0 and s.cells.center_um == (0.0, 0.0, 5.0)
 
 
 @pytest.mark.parametrize("path", EXAMPLES, ids=os.path.basename)
@@ -154,7 +154,7 @@ def test_unreadable_file(tmp_path):
 def test_resolved_values_are_stored():
     d = scene_to_dict(load_scene("default", ["run.steps=7"]))
     assert d["geometry"]["gap_um"] == 10.0 and d["geometry"]["box_um"] == [35.0, 35.0, 10.0]
-    assert d["cells"]["center_um"] == [0.0, 17.5, 5.0]
+    assert d["cells"]["center_um"] == [0.0, 0.0, 5.0]
     assert d["source"] == "default" and d["overrides"] == ["run.steps=7"]
     assert isinstance(scene_from_dict(d), Scene)
 

@@ -124,9 +124,10 @@ class Cells:
     count: int = _f(0, "", "number of cells; 0 = flow only", ge=0, le=1)
     mesh: str = _f("builtin:rbc_1000", "", "`builtin:<name>` or a mesh file (path relative to the scene "
                    "file)")
-    center_um: tuple[float, ...] = _f((), "µm", "[x, y, z] of the cell centre; [] = upstream of the post "
-                                      "at mid-height (dld: [0, λ/2, h/2]), box centre otherwise",
-                                      lengths=(0, 3))
+    center_um: tuple[float, ...] = _f((), "µm", "[x, y, z] of the cell centre; [] = upstream of the gap, "
+                                      "at mid-height (dld: [0, 0, h/2], in the flow through the gap; the "
+                                      "line through the post centres is a stagnation line where a cell "
+                                      "crawls), box centre otherwise", lengths=(0, 3))
     orientation_deg: tuple[float, ...] = _f((0.0, 0.0), "°", "[θ, Φ]: inclination in the x-y plane and "
                                             "tilt out of it of the cell axis", lengths=(2,))
     area_um2: float = _f(132.9, "µm²", "membrane area A", gt=0)
@@ -512,7 +513,7 @@ def _resolve_cells(scene: Scene):
                 raise InputError(e.key, shown, e.allowed) from None
     lx, ly, lz = g.box_um
     if not c.center_um:
-        center = (0.0, 0.5 * ly, 0.5 * lz) if g.kind == "dld" else (0.5 * lx, 0.5 * ly, 0.5 * lz)
+        center = (0.0, 0.0, 0.5 * lz) if g.kind == "dld" else (0.5 * lx, 0.5 * ly, 0.5 * lz)
         c = dataclasses.replace(c, center_um=center)
     if c.count == 0:
         return c
