@@ -14,6 +14,8 @@ and to the distance layer floor(d / layer_um). Sums over a bin are accumulated i
 with integer atomics, so they are exact and independent of the order of the threads: a run is
 reproducible from its seed on any device.
 """
+from typing import Any
+
 import warp as wp
 
 from .neighbours import Box, replica_box, wrap_position
@@ -474,6 +476,71 @@ def sum_blocks(particle_count: int) -> int:
 # replica (right in any order). The sums are integers (fixed point), so either way they are exact and
 # equal to one atomic per particle.
 
+@wp.func
+def fluid_terms(pressure_term: wp.vec2, quantum: float) -> wp.vec4l:
+    """A fluid particle's terms of the wall-pressure sums: p/d² (fixed point) and 1 (its count)."""
+    return wp.vec4l(fixed_point(pressure_term[0], quantum), wp.int64(1), wp.int64(0), wp.int64(0))
+
+
+@wp.func
+def fluid_terms(v: wp.vec3, quantum: float) -> wp.vec4l:  # noqa: F811 (an overload)
+    """A fluid particle's terms of the drive's flux sums: v_x, v_y, v_z (fixed point) and 1."""
+    return wp.vec4l(fixed_point(v[0], quantum), fixed_point(v[1], quantum), fixed_point(v[2], quantum),
+                    wp.int64(1))
+
+
+@wp.func
+def add_replica_sums(
+    values: wp.array(dtype=Any),
+    particle_type: wp.array(dtype=wp.int32),
+    particle_replica: wp.array(dtype=wp.int32),
+    replica_active: wp.array(dtype=wp.int32),
+    quantum: float,
+    due: bool,
+    columns: int,
+    block: int,
+    lane: int,
+    sums: wp.array2d(dtype=wp.int64),
+):
+    """Block ``block``'s part of the per-replica sums of ``fluid_terms`` (the first ``columns``, the
+    last the count) over the fluid particles of active replicas, added to ``sums`` [replicas, columns]."""
+    lanes = wp.block_dim()
+    start = block * SUM_CHUNK
+    end = wp.min(start + SUM_CHUNK, values.shape[0])
+    lo = int(2147483647)
+    hi = int(-1)
+    acc = wp.vec4l()
+    for i in range(start + lane, end, lanes):
+        ri = particle_replica[i]
+        lo = wp.min(lo, ri)
+        hi = wp.max(hi, ri)
+        if due and is_fluid(particle_type[i]) and replica_active[ri] != 0:
+            acc = acc + fluid_terms(values[i], quantum)
+    lo = wp.tile_extract(wp.tile_min(wp.tile(lo)), 0)
+    hi = wp.tile_extract(wp.tile_max(wp.tile(hi)), 0)
+    if lo == hi:
+        total = wp.tile_extract(wp.tile_sum(wp.tile(acc, preserve_type=True)), 0)
+        if lane == 0 and total[columns - 1] > wp.int64(0):
+            for k in range(columns):
+                wp.atomic_add(sums, lo, k, total[k])
+    elif due:
+        r = int(-1)
+        acc = wp.vec4l()
+        for i in range(start + lane, end, lanes):
+            ri = particle_replica[i]
+            if ri != r:
+                if acc[columns - 1] > wp.int64(0):
+                    for k in range(columns):
+                        wp.atomic_add(sums, r, k, acc[k])
+                r = ri
+                acc = wp.vec4l()
+            if is_fluid(particle_type[i]) and replica_active[ri] != 0:
+                acc = acc + fluid_terms(values[i], quantum)
+        if acc[columns - 1] > wp.int64(0):
+            for k in range(columns):
+                wp.atomic_add(sums, r, k, acc[k])
+
+
 @wp.kernel
 def accumulate_fluid_pressure(
     pressure_terms: wp.array(dtype=wp.vec2),
@@ -489,49 +556,9 @@ def accumulate_fluid_pressure(
     """Per replica: Σ p_i/d_i² of the fluid particles (fixed point, ``quantum`` k_BT µm³) and their
     count. One block per SUM_CHUNK particles (``wp.launch_tiled``, dim ``sum_blocks(n)``). A frozen
     replica's window stays empty: its controller holds."""
-    b, lane = wp.tid()
-    lanes = wp.block_dim()
-    due = is_due(step_counter, interval)
-    start = b * SUM_CHUNK
-    end = wp.min(start + SUM_CHUNK, particle_type.shape[0])
-    lo = int(2147483647)
-    hi = int(-1)
-    total = wp.int64(0)
-    count = wp.int64(0)
-    for i in range(start + lane, end, lanes):
-        ri = particle_replica[i]
-        lo = wp.min(lo, ri)
-        hi = wp.max(hi, ri)
-        if due and is_fluid(particle_type[i]) and replica_active[ri] != 0:
-            total += fixed_point(pressure_terms[i][0], quantum)
-            count += wp.int64(1)
-    lo = wp.tile_extract(wp.tile_min(wp.tile(lo)), 0)
-    hi = wp.tile_extract(wp.tile_max(wp.tile(hi)), 0)
-    if lo == hi:
-        total_sum = wp.tile_extract(wp.tile_sum(wp.tile(total)), 0)
-        count_sum = wp.tile_extract(wp.tile_sum(wp.tile(count)), 0)
-        if lane == 0 and count_sum > wp.int64(0):
-            wp.atomic_add(sums, lo, 0, total_sum)
-            wp.atomic_add(sums, lo, 1, count_sum)
-    elif due:
-        r = int(-1)
-        total = wp.int64(0)
-        count = wp.int64(0)
-        for i in range(start + lane, end, lanes):
-            ri = particle_replica[i]
-            if ri != r:
-                if count > wp.int64(0):
-                    wp.atomic_add(sums, r, 0, total)
-                    wp.atomic_add(sums, r, 1, count)
-                r = ri
-                total = wp.int64(0)
-                count = wp.int64(0)
-            if is_fluid(particle_type[i]) and replica_active[ri] != 0:
-                total += fixed_point(pressure_terms[i][0], quantum)
-                count += wp.int64(1)
-        if count > wp.int64(0):
-            wp.atomic_add(sums, r, 0, total)
-            wp.atomic_add(sums, r, 1, count)
+    block, lane = wp.tid()
+    add_replica_sums(pressure_terms, particle_type, particle_replica, replica_active, quantum,
+                     is_due(step_counter, interval), 2, block, lane, sums)
 
 
 @wp.kernel
@@ -570,69 +597,9 @@ def accumulate_replica_velocity(
 ):
     """Per replica: Σv_x, Σv_y, Σv_z of fluid particles (fixed point) and their count. One block per
     SUM_CHUNK particles (``wp.launch_tiled``, dim ``sum_blocks(n)``), as ``accumulate_fluid_pressure``."""
-    b, lane = wp.tid()
-    lanes = wp.block_dim()
-    due = is_due(step_counter, interval)
-    start = b * SUM_CHUNK
-    end = wp.min(start + SUM_CHUNK, v.shape[0])
-    lo = int(2147483647)
-    hi = int(-1)
-    sx = wp.int64(0)
-    sy = wp.int64(0)
-    sz = wp.int64(0)
-    count = wp.int64(0)
-    for i in range(start + lane, end, lanes):
-        ri = particle_replica[i]
-        lo = wp.min(lo, ri)
-        hi = wp.max(hi, ri)
-        if due and is_fluid(particle_type[i]) and replica_active[ri] != 0:
-            vi = v[i]
-            sx += fixed_point(vi[0], velocity_quantum)
-            sy += fixed_point(vi[1], velocity_quantum)
-            sz += fixed_point(vi[2], velocity_quantum)
-            count += wp.int64(1)
-    lo = wp.tile_extract(wp.tile_min(wp.tile(lo)), 0)
-    hi = wp.tile_extract(wp.tile_max(wp.tile(hi)), 0)
-    if lo == hi:
-        tx = wp.tile_extract(wp.tile_sum(wp.tile(sx)), 0)
-        ty = wp.tile_extract(wp.tile_sum(wp.tile(sy)), 0)
-        tz = wp.tile_extract(wp.tile_sum(wp.tile(sz)), 0)
-        tc = wp.tile_extract(wp.tile_sum(wp.tile(count)), 0)
-        if lane == 0 and tc > wp.int64(0):
-            wp.atomic_add(sums, lo, 0, tx)
-            wp.atomic_add(sums, lo, 1, ty)
-            wp.atomic_add(sums, lo, 2, tz)
-            wp.atomic_add(sums, lo, 3, tc)
-    elif due:
-        r = int(-1)
-        sx = wp.int64(0)
-        sy = wp.int64(0)
-        sz = wp.int64(0)
-        count = wp.int64(0)
-        for i in range(start + lane, end, lanes):
-            ri = particle_replica[i]
-            if ri != r:
-                if count > wp.int64(0):
-                    wp.atomic_add(sums, r, 0, sx)
-                    wp.atomic_add(sums, r, 1, sy)
-                    wp.atomic_add(sums, r, 2, sz)
-                    wp.atomic_add(sums, r, 3, count)
-                r = ri
-                sx = wp.int64(0)
-                sy = wp.int64(0)
-                sz = wp.int64(0)
-                count = wp.int64(0)
-            if is_fluid(particle_type[i]) and replica_active[ri] != 0:
-                vi = v[i]
-                sx += fixed_point(vi[0], velocity_quantum)
-                sy += fixed_point(vi[1], velocity_quantum)
-                sz += fixed_point(vi[2], velocity_quantum)
-                count += wp.int64(1)
-        if count > wp.int64(0):
-            wp.atomic_add(sums, r, 0, sx)
-            wp.atomic_add(sums, r, 1, sy)
-            wp.atomic_add(sums, r, 2, sz)
-            wp.atomic_add(sums, r, 3, count)
+    block, lane = wp.tid()
+    add_replica_sums(v, particle_type, particle_replica, replica_active, velocity_quantum,
+                     is_due(step_counter, interval), 4, block, lane, sums)
 
 
 @wp.kernel
