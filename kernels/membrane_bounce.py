@@ -43,8 +43,8 @@ list entries that are membrane vertices within R (``j >= vertex_offset``), and t
 those vertices (vertex → triangle adjacency), each once: a triangle is tested from its lowest-index
 vertex within R, and only if the bounding box of its six corners (start and end of the step) meets
 that of the particle's path (``boxes_apart``: the cheap test that rejects most candidates; the bounce
-kernel was half of the cell's step on an H200 in session 23). With the paper's mesh l ≈ 0.3–0.6 µm against a 1 µm cutoff, and D, |Δx| of order
-1e-3 µm per step; a step with R > cutoff for some particle near a cell is counted (``counters[2]``),
+kernel was half of the cell's step on an H200 in session 23). With the paper's mesh l ≈ 0.3–0.6 µm
+against a 1 µm cutoff, and D, |Δx| of order 1e-3 µm per step; a step with R > cutoff for some particle near a cell is counted (``counters[2]``),
 since crossings could then be missed. Only particles within the cell's reach (its largest vertex
 distance from its centre, plus the path) scan their list. The per-cell numbers come from one pass
 (``kernels/membrane_cells.py``: centre, reach, displacement, longest edge, area, volume, image).

@@ -16,8 +16,8 @@ the first entry's C, so the "vs 1 replica" ratio includes the contrast branch's 
 freezes the last K replicas of each batch larger than K after the warm-up (``Batch.freeze``, as a
 sweep does to its decided points): R with K frozen against R − K shows what a frozen replica still
 costs. Per R: build the batch, run ``--warmup`` steps, at least one graph block (compilation, graph
-capture), then time ``--steps`` steps with a device sync at both ends; particle-steps count the active replicas'
-particles. On CUDA the batch's device memory (Warp's memory pool, after the warm-up) is reported too:
+capture), then time ``--steps`` steps with a device sync at both ends; particle-steps count the active
+replicas' particles. On CUDA the batch's device memory (Warp's memory pool, after the warm-up) is reported too:
 how many replicas fit on a card. Rows per hour = active replicas × 3600 × steps/s
 ÷ steps per post passage (the run job's number for the scene: λ/(U_ave dt)). Prints one JSON line
 per R and a Markdown table with card, date and command, for docs/benchmarks.md.

@@ -10,9 +10,10 @@ RBC cell) is built on the CPU (a DLD cell at a tiny size, with the same kernel v
 ``wp.static`` flags follow the scene's kinds of particles) and stepped, so that its unique-module
 kernels exist; then every Warp module then known (the package's kernel files, the scenes' unique
 kernels, Warp's own utilities) is compiled for ``sm_ARCH``. ``--cache DIR`` writes the CUDA binaries
-in Warp's kernel-cache layout, under ``DIR/<warp version>/`` where ``WARP_CACHE_PATH=DIR`` makes Warp
-look (a GPU machine then reuses them; a module whose hash differs there is compiled there as usual). Prints one line per failing module, a JSON
-summary, and exits 1 when any module failed to compile.
+in Warp's kernel-cache layout, under ``DIR/<warp version>/`` where ``WARP_CACHE_PATH=DIR`` makes
+Warp look (a GPU machine then reuses them; a module whose hash differs there is compiled there as
+usual). Prints one line per failing module, a JSON summary, and exits 1 when any module failed to
+compile.
 """
 import argparse
 import concurrent.futures

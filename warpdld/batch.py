@@ -283,6 +283,8 @@ def run_batch(batch: Batch, max_steps: int, report_steps: int, log=print) -> Bat
 
 def replica_summary(batch: Batch, result: BatchResult, r: int) -> dict:
     """JSON-ready summary of replica r: the verdict, I_d, rows, u_RBC/U_ave (U_ave its pre-run's)."""
+    from .analysis.dld_cell import mean_x_speed
+
     run = batch.runs[r]
     v = result.verdicts[r]
     t = result.tracks[r]
@@ -294,9 +296,9 @@ def replica_summary(batch: Batch, result: BatchResult, r: int) -> dict:
         out.update(mode=v.mode, verdict_decided=v.decided, verdict_reason=v.reason or None, rows_crossed=v.rows,
                    rows_target=v.rows_target, lane_switches=v.lane_switches,
                    I_d=(float(d.i_d) if d is not None and v.rows > 0 else None))
-    if len(t) >= 2 and t[-1, 0] > t[0, 0]:
-        u = (t[-1, 1] - t[0, 1]) / (t[-1, 0] - t[0, 0])
-        out["u_rbc_um_s"] = float(u)
+    u = mean_x_speed(t)
+    if u is not None:
+        out["u_rbc_um_s"] = u
         if run.flow_info is not None and run.flow_info["measured"].get("U_ave_um_s", 0.0) > 0.0:
             out["u_rbc_over_U_ave"] = float(u / run.flow_info["measured"]["U_ave_um_s"])
     return {k: (None if isinstance(v, float) and not math.isfinite(v) else v) for k, v in out.items()}

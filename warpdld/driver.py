@@ -816,10 +816,9 @@ def track_progress(track) -> dict:
     """The cell's fields of a report record (``log.jsonl``) from its unwrapped centroid track [n, 3]
     (time [s], x, y [µm]): the centroid now, and its mean velocity along x since the track began, so
     that a cell that lags the flow or is held at a post shows in the log long before its verdict."""
-    t = np.asarray(track, np.float64).reshape(-1, 3)
-    elapsed = t[-1, 0] - t[0, 0]
-    return {"x_um": float(t[-1, 1]), "y_um": float(t[-1, 2]),
-            "u_rbc_um_s": float((t[-1, 1] - t[0, 1]) / elapsed) if elapsed > 0.0 else None}
+    from .analysis.dld_cell import mean_x_speed
+
+    return {"x_um": float(track[-1][1]), "y_um": float(track[-1][2]), "u_rbc_um_s": mean_x_speed(track)}
 
 
 def write_cell_summary(writer: H5Writer, scene, meta, triangles, track, decision, derived) -> dict:
@@ -841,7 +840,7 @@ def _cell_analysis(scene, meta, vertices, triangles, track, decision, derived, f
     the flow–gradient plane, and ``shear_*`` give the motion (TU, TT or undecided) and the tumbling
     and tank-treading frequencies over the second half of the frames
     (``warpdld.analysis.tank_treading``)."""
-    from .analysis.dld_cell import (PAPER_REST_SEMI_AXES_UM, cell_dynamics, displacement_index,
+    from .analysis.dld_cell import (PAPER_REST_SEMI_AXES_UM, cell_dynamics, displacement_index, mean_x_speed,
                                     post_distances, summarise)
     from .analysis.tank_treading import to_shear_frame
 
@@ -870,9 +869,9 @@ def _cell_analysis(scene, meta, vertices, triangles, track, decision, derived, f
                    rows_crossed=decision.rows, rows_target=decision.rows_target, lane_switches=decision.lane_switches)
         if decision.rows == 0:  # I_d and l_ave are mean shifts per row: none before the first row is crossed
             out["I_d"] = out["l_ave_um"] = None
-    if len(track) >= 2 and track[-1, 0] > track[0, 0]:
-        u_rbc = (track[-1, 1] - track[0, 1]) / (track[-1, 0] - track[0, 0])
-        out["u_rbc_um_s"] = float(u_rbc)
+    u_rbc = mean_x_speed(track)
+    if u_rbc is not None:
+        out["u_rbc_um_s"] = u_rbc
         if derived.get("flow_measured") and derived["U_ave_um_s"] > 0:
             out["u_rbc_over_U_ave"] = float(u_rbc / derived["U_ave_um_s"])
     return out

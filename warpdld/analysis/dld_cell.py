@@ -517,6 +517,15 @@ def verdict(x_um, y_um, post_centre_xy, spacing_um: float, row_shift_um: float, 
 # --------------------------------------------------------------------------------------------------
 # summary
 
+def mean_x_speed(track) -> float | None:
+    """u_RBC [µm/s]: the mean speed along x of a centroid track [n, 3] (time [s], x, y [µm]) from its
+    first to its last row; None before any time has passed."""
+    t = np.asarray(track, np.float64).reshape(-1, 3)
+    if len(t) < 2 or not t[-1, 0] > t[0, 0]:
+        return None
+    return float((t[-1, 1] - t[0, 1]) / (t[-1, 0] - t[0, 0]))
+
+
 def _json_float(value) -> float | None:
     """A Python float, or None for NaN (JSON has no NaN)."""
     value = float(value)

@@ -167,9 +167,10 @@ def run_batch_points(batch_dir: str, point_dirs: list[str], device: str, flow_ca
                 for r, (run, d) in enumerate(zip(runs, point_dirs)):
                     if finished[r]:
                         continue
-                    v = replica_verdict(run, np.asarray(tracks[r]))
+                    track = np.asarray(tracks[r])
+                    v = replica_verdict(run, track)
                     logs[r]({"event": "report", "step": s, "time_s": s * dt_s, **verdict_progress(v),
-                             **track_progress(tracks[r])})
+                             **track_progress(track)})
                     if v.decided or (limits[r] is not None and s >= limits[r]):
                         _finish(d, batch, r, writers[r], tracks[r], v, derived[r], t0, dev, resumed, names)
                         finished[r] = True
