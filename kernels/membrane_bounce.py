@@ -31,22 +31,28 @@ MEMBRANE_MARGIN off the triangle on its side (a fallback, counted). The momentum
 back to the three vertices by the barycentric weights, summed in 64-bit fixed point with integer
 atomics, so a step is exact and independent of the order of the threads.
 
-Candidates come from the fluid's Verlet list, not from a search over all particles: a particle can
-only cross a triangle that has a vertex within R = l + 3 D + |Δx| + QUERY_MARGIN of its start, with l
-the cell's longest edge at the step's end and D its largest vertex displacement in the step (a point
-of the triangle at step time s is within l + 2 D of each of its vertices then, and a vertex moved at
-most D since the start) and |Δx| the particle's path (both legs for the second-leg test).
-The list holds every pair that was within cutoff + skin at its build, and Simulation keeps it until
-some particle has moved skin/2 since, so at the start of a step every pair within R <= cutoff is
-listed: the particle and the vertex each moved < skin/2. The bounce therefore scans a particle's
-list entries that are membrane vertices within R (``j >= vertex_offset``), and tests the triangles at
-those vertices (vertex → triangle adjacency), each once: a triangle is tested from its lowest-index
-vertex within R, and only if the bounding box of its six corners (start and end of the step) meets
-that of the particle's path (``boxes_apart``: the cheap test that rejects most candidates; the bounce
-kernel was half of the cell's step on an H200 in session 23). With the paper's mesh l ≈ 0.3–0.6 µm
-against a 1 µm cutoff, and D, |Δx| of order 1e-3 µm per step; a step with R > cutoff for some particle near a cell is counted (``counters[2]``),
-since crossings could then be missed. Only particles within the cell's reach (its largest vertex
-distance from its centre, plus the path) scan their list. The per-cell numbers come from one pass
+Candidates come from the Verlet list, not from a search over all particles: a particle can only cross
+a triangle whose vertices all lie within R = l + 3 D + |Δx| + QUERY_MARGIN of its start, with l the
+cell's longest edge at the step's end and D its largest vertex displacement in the step (a point of
+the triangle at step time s is within l + 2 D of each of its vertices then, and a vertex moved at most
+D since the start) and |Δx| the particle's path (both legs for the second-leg test). The list holds
+every pair that was within cutoff + skin at its build, and Simulation keeps it until some particle has
+moved skin/2 since, so at the start of a step every pair within R <= cutoff is listed, both ways: the
+particle and the vertex each moved < skin/2. The first leg is searched from the triangles' side
+(``find_first_crossings``): each triangle is owned by its first vertex, and one thread per entry of
+a vertex's list (a fluid particle within R) tests the triangles that vertex owns, so that the work of
+a step is spread over ~10⁵ short threads rather than a few thousand long ones (the particle-side scan
+was half of the cell's step on an H200 in session 23). The earliest crossing of each particle is kept
+by an atomic minimum of a 64-bit key (the float32 bits of s, then the triangle), exact and independent
+of the thread order; the bounce kernel reads and clears it. The rare second leg is searched from the
+particle's side: its list entries that are membrane vertices within R (``j >= vertex_offset``), and
+the triangles at those vertices (vertex → triangle adjacency), each once, from its lowest-index vertex
+within R. Either way a pair is passed to the exact test only if the bounding box of the triangle's six
+corners (start and end of the step) meets that of the particle's path (``boxes_apart``). With the
+paper's mesh l ≈ 0.3–0.6 µm against a 1 µm cutoff, and D, |Δx| of order 1e-3 µm per step; a step with
+R > cutoff for some particle near a cell is counted (``counters[2]``), since crossings could then be
+missed. Only particles within a cell's reach (its largest vertex distance from its centre, plus the
+path) are bounced and counted. The per-cell numbers come from one pass
 (``kernels/membrane_cells.py``: centre, reach, displacement, longest edge, area, volume, image).
 
 Periodic box: membrane vertices are unwrapped (a cell stays contiguous), fluid positions wrapped.
@@ -249,6 +255,56 @@ def near_vertex(xo: wp.vec3, m: int, vertex_offset: int, x_old: wp.array(dtype=w
 
 
 @wp.func
+def crossing_of_triangle(
+    t: int,
+    start: wp.vec3,
+    path: wp.vec3,
+    s_start: float,
+    side_hint: float,
+    tri_vertices: wp.array2d(dtype=wp.int32),
+    vertex_offset: int,
+    x_old: wp.array(dtype=wp.vec3),
+    x: wp.array(dtype=wp.vec3),
+    box: Box,
+):
+    """(s, weights, σ, k) of the path start → start + path [µm], over step times s_start → 1, through
+    moving triangle t (s = -1 if none; s on that leg's own 0–1 scale). The exact test runs with the
+    particle at start - T(k), the image nearest to the triangle's first vertex."""
+    ia = tri_vertices[t, 0]
+    ib = tri_vertices[t, 1]
+    ic = tri_vertices[t, 2]
+    xa = x_old[vertex_offset + ia]
+    xb = x_old[vertex_offset + ib]
+    xc = x_old[vertex_offset + ic]
+    ya = x[vertex_offset + ia]
+    yb = x[vertex_offset + ib]
+    yc = x[vertex_offset + ic]
+    k = nearest_image(start - xa, box)
+    p0 = start + lattice_vector(-k, box)
+    a0 = xa + s_start * (ya - xa)
+    b0 = xb + s_start * (yb - xb)
+    c0 = xc + s_start * (yc - xc)
+    band = SIDE_BAND + rounding_length(p0)
+    # a contact lies within the band of the triangle (within BARY_TOLERANCE of its edges)
+    if boxes_apart(a0, b0, c0, ya, yb, yc, p0, p0 + path, band + BOX_MARGIN):
+        return float(-1.0), wp.vec3(0.0), side_hint, k
+    s, w, sigma = triangle_crossing(a0, b0, c0, ya, yb, yc, p0, p0 + path, side_hint, band)
+    return s, w, sigma, k
+
+
+@wp.func
+def contact_weights(t: int, p0: wp.vec3, path: wp.vec3, s: float, tri_vertices: wp.array2d(dtype=wp.int32),
+                    vertex_offset: int, x_old: wp.array(dtype=wp.vec3), x: wp.array(dtype=wp.vec3)) -> wp.vec3:
+    """Barycentric weights of the particle p0 + s path [µm] on moving triangle t at step time s."""
+    ia = vertex_offset + tri_vertices[t, 0]
+    ib = vertex_offset + tri_vertices[t, 1]
+    ic = vertex_offset + tri_vertices[t, 2]
+    r = 1.0 - s
+    a = r * x_old[ia] + s * x[ia]
+    return barycentric(r * x_old[ib] + s * x[ib] - a, r * x_old[ic] + s * x[ic] - a, p0 + s * path - a)
+
+
+@wp.func
 def earliest_listed_crossing(
     i: int,
     xo: wp.vec3,
@@ -298,22 +354,8 @@ def earliest_listed_crossing(
                 continue
             if ic < m and near_vertex(xo, ic, vertex_offset, x_old, vertex_cell, cell_extent, reach, box):
                 continue
-            xa = x_old[vertex_offset + ia]
-            xb = x_old[vertex_offset + ib]
-            xc = x_old[vertex_offset + ic]
-            ya = x[vertex_offset + ia]
-            yb = x[vertex_offset + ib]
-            yc = x[vertex_offset + ic]
-            k = nearest_image(start - xa, box)
-            p0 = start + lattice_vector(-k, box)
-            a0 = xa + s_start * (ya - xa)
-            b0 = xb + s_start * (yb - xb)
-            c0 = xc + s_start * (yc - xc)
-            band = SIDE_BAND + rounding_length(p0)
-            # a contact lies within the band of the triangle (within BARY_TOLERANCE of its edges)
-            if boxes_apart(a0, b0, c0, ya, yb, yc, p0, p0 + path, band + BOX_MARGIN):
-                continue
-            s, w, sigma = triangle_crossing(a0, b0, c0, ya, yb, yc, p0, p0 + path, side_hint, band)
+            s, w, sigma, k = crossing_of_triangle(t, start, path, s_start, side_hint, tri_vertices, vertex_offset,
+                                                  x_old, x, box)
             if s >= 0.0:
                 s_step = s_start + s * (1.0 - s_start)
                 if s_step < best_s or (s_step == best_s and t < best_t):
@@ -323,6 +365,72 @@ def earliest_listed_crossing(
                     best_sigma = sigma
                     best_k = k
     return best_s, best_t, best_w, best_sigma, best_k
+
+
+#: Crossing key of a particle with no crossing found (larger than every key).
+NO_CROSSING = wp.constant(wp.int64(0x7FFFFFFFFFFFFFFF))
+
+
+@wp.func
+def crossing_key(s: float, t: int) -> wp.int64:
+    """Order key of a first-leg crossing at step time s ∈ [0, 1] through triangle t: earliest s, then
+    lowest t. The bits of a non-negative float32 order as its value, so the key is exact."""
+    return wp.int64(wp.cast(s, wp.int32)) * wp.int64(4294967296) + wp.int64(t)
+
+
+@wp.kernel
+def find_first_crossings(
+    particle_type: wp.array(dtype=wp.int32),
+    particle_replica: wp.array(dtype=wp.int32),
+    replica_active: wp.array(dtype=wp.int32),
+    x_old: wp.array(dtype=wp.vec3),
+    x: wp.array(dtype=wp.vec3),
+    list_index: wp.array2d(dtype=wp.int32),
+    list_count: wp.array(dtype=wp.int32),
+    tri_vertices: wp.array2d(dtype=wp.int32),
+    owned_tri_offsets: wp.array(dtype=wp.int32),
+    owned_tris: wp.array(dtype=wp.int32),
+    vertex_cell: wp.array(dtype=wp.int32),
+    cell_extent: wp.array(dtype=wp.vec3),
+    vertex_offset: int,
+    box: Box,
+    # outputs
+    first_crossing: wp.array(dtype=wp.int64),
+):
+    """Thread (q, m): the q-th list entry j of membrane vertex m, tested against the triangles whose
+    first vertex is m (each triangle has one such owner, so every (particle, triangle) pair is tested
+    at most once, by one thread; consecutive threads read consecutive list columns). A fluid particle
+    that crosses one of them lowers ``first_crossing[j]`` to the key of that crossing (atomic minimum:
+    the earliest crossing, then the lowest triangle, whatever the thread order)."""
+    q, m = wp.tid()
+    first = owned_tri_offsets[m]
+    end = owned_tri_offsets[m + 1]
+    if first == end:
+        return
+    iv = vertex_offset + m
+    if q >= wp.min(list_count[iv], list_index.shape[0]):
+        return
+    j = list_index[q, iv]
+    kind = particle_type[j]
+    if not is_fluid(kind):
+        return
+    replica = particle_replica[j]
+    if replica < replica_active.shape[0]:
+        if replica_active[replica] == 0:
+            return
+    box = replica_box(box, replica)
+    xo = x_old[j]
+    path = box_displacement(x[j] - xo, box)
+    if not near_vertex(xo, m, vertex_offset, x_old, vertex_cell, cell_extent, wp.length(path) + QUERY_MARGIN, box):
+        return
+    side = float(1.0)
+    if kind == FLUID_INNER:
+        side = -1.0
+    for a in range(first, end):
+        t = owned_tris[a]
+        s, _w, _sigma, _k = crossing_of_triangle(t, xo, path, 0.0, side, tri_vertices, vertex_offset, x_old, x, box)
+        if s >= 0.0:
+            wp.atomic_min(first_crossing, j, crossing_key(s, t))
 
 
 @wp.kernel
@@ -351,16 +459,22 @@ def bounce_off_membranes(
     v: wp.array(dtype=wp.vec3),
     vertex_impulse_fixed: wp.array2d(dtype=wp.int64),
     counters: wp.array(dtype=wp.int64),
+    first_crossing: wp.array(dtype=wp.int64),
 ):
     """One thread per particle: a fluid particle whose drift x_old → x [µm] crosses a moving triangle
-    (vertices x_old → x at ``vertex_offset + m``) is bounced back (module docstring); x, v [µm/τ]
-    updated in place, -m Δv [k_BT τ/µm] added to the triangle's vertices in ``vertex_impulse_fixed``
-    [vertex_count, 3] (units of impulse_quantum). counters[0] += bounces, counters[1] += fallbacks,
-    counters[2] += particles near a cell whose candidate radius exceeded ``list_cutoff`` [µm]."""
+    (vertices x_old → x at ``vertex_offset + m``; the earliest crossing found by
+    :func:`find_first_crossings`, whose key is read and cleared here) is bounced back (module
+    docstring); x, v [µm/τ] updated in place, -m Δv [k_BT τ/µm] added to the triangle's vertices in
+    ``vertex_impulse_fixed`` [vertex_count, 3] (units of impulse_quantum). counters[0] += bounces,
+    counters[1] += fallbacks, counters[2] += particles near a cell whose candidate radius exceeded
+    ``list_cutoff`` [µm]."""
     i = wp.tid()
     kind = particle_type[i]
     if not is_fluid(kind):
         return
+    key = first_crossing[i]
+    if key != NO_CROSSING:
+        first_crossing[i] = NO_CROSSING
     xo = x_old[i]
     replica = particle_replica[i]
     if replica < replica_active.shape[0]:
@@ -390,11 +504,15 @@ def bounce_off_membranes(
     reach = path_length + QUERY_MARGIN
     if longest + reach > list_cutoff:
         wp.atomic_add(counters, 2, wp.int64(1))
-    best_s, best_t, best_w, best_sigma, best_k = earliest_listed_crossing(
-        i, xo, xo, path, 0.0, side, reach, list_index, list_count, vertex_offset, vertex_count, vertex_tri_offsets,
-        vertex_tris, tri_vertices, vertex_cell, cell_extent, x_old, x, box)
-    if best_t < 0:
+    if key == NO_CROSSING:
         return
+    best_t = int(key % wp.int64(4294967296))
+    best_s, best_w, best_sigma, best_k = crossing_of_triangle(best_t, xo, path, 0.0, side, tri_vertices, vertex_offset,
+                                                              x_old, x, box)
+    if best_s < 0.0:  # the same function on the same numbers as the search; kept should a compiler differ
+        best_s = wp.cast(wp.int32(key / wp.int64(4294967296)), float)
+        best_w = contact_weights(best_t, xo + lattice_vector(-best_k, box), path, best_s, tri_vertices, vertex_offset,
+                                 x_old, x)
     la = tri_vertices[best_t, 0]
     lb = tri_vertices[best_t, 1]
     lc = tri_vertices[best_t, 2]
@@ -557,6 +675,8 @@ class MembraneBounce:
         impulse_quantum: fixed-point quantum of the vertex impulse sums [k_BT τ/µm].
         cell_replica: replica of each cell, [cell_count] int, non-decreasing (default: all 0); a
             fluid particle meets the cells of its replica only, in that replica's box.
+        particle_count: size of the particle arrays, to allocate the per-particle crossing keys here
+            rather than at the first ``bounce`` (which may be inside a graph capture).
 
     Attributes:
         counters: int64 [3]: bounces, fallbacks, particles whose candidate radius exceeded the list
@@ -569,7 +689,7 @@ class MembraneBounce:
     """
 
     def __init__(self, tri_vertices, vertex_cell, vertex_offset: int, box: Box, device="cpu",
-                 impulse_quantum: float = IMPULSE_QUANTUM, cell_replica=None):
+                 impulse_quantum: float = IMPULSE_QUANTUM, cell_replica=None, particle_count: int = 0):
         self.device = wp.get_device(device)
         tri = np.asarray(tri_vertices.numpy() if isinstance(tri_vertices, wp.array) else tri_vertices)
         cell = np.asarray(vertex_cell.numpy() if isinstance(vertex_cell, wp.array) else vertex_cell)
@@ -597,6 +717,11 @@ class MembraneBounce:
         self.vertex_tris = arr((order // 3).astype(np.int32))
         self.vertex_tri_offsets = arr(np.concatenate(
             [[0], np.cumsum(np.bincount(self._tri.ravel(), minlength=self.vertex_count))]).astype(np.int32))
+        owner = self._tri[:, 0]  # triangles by their first vertex, the one that searches for them
+        self.owned_tris = arr(np.argsort(owner, kind="stable").astype(np.int32))
+        self.owned_tri_offsets = arr(np.concatenate(
+            [[0], np.cumsum(np.bincount(owner, minlength=self.vertex_count))]).astype(np.int32))
+        self.first_crossing = self._no_crossings(particle_count)
         self.cell_area = wp.zeros(self.cell_count, dtype=float, device=self.device)
         self.cell_volume = wp.zeros(self.cell_count, dtype=float, device=self.device)
         self.cell_centre = wp.zeros(self.cell_count, dtype=wp.vec3, device=self.device)
@@ -606,6 +731,9 @@ class MembraneBounce:
         self.counters = wp.zeros(3, dtype=wp.int64, device=self.device)
         self._all_active = wp.zeros(0, dtype=wp.int32, device=self.device)  # empty: every replica active
         self.cell_lattice_offset = wp.zeros(self.cell_count, dtype=wp.vec3i, device=self.device)
+
+    def _no_crossings(self, particle_count: int) -> wp.array:
+        return wp.full(particle_count, NO_CROSSING, dtype=wp.int64, device=self.device)
 
     def measure(self, x_old: wp.array, x: wp.array, cell_area: wp.array = None, cell_volume: wp.array = None):
         """The per-cell pass (one tiled launch): area and volume of x (into ``cell_area``/``cell_volume``
@@ -635,14 +763,21 @@ class MembraneBounce:
         """
         if not measured:
             self.measure(x_old, x)
+        if self.first_crossing.shape[0] != len(particle_type):
+            self.first_crossing = self._no_crossings(len(particle_type))
+        active = self._all_active if replica_active is None else replica_active
+        wp.launch(find_first_crossings, (neighbours.index.shape[0], self.vertex_count),
+                  inputs=[particle_type, particle_replica, active, x_old, x, neighbours.index, neighbours.count,
+                          self.tri_vertices, self.owned_tri_offsets, self.owned_tris, self.vertex_cell,
+                          self.cell_extent, self.vertex_offset, self.box],
+                  outputs=[self.first_crossing], device=self.device)
         wp.launch(bounce_off_membranes, len(particle_type),
-                  inputs=[particle_type, particle_replica,
-                          self._all_active if replica_active is None else replica_active, particle_mass, x_old,
+                  inputs=[particle_type, particle_replica, active, particle_mass, x_old,
                           neighbours.index, neighbours.count,
                           float(neighbours.cutoff), self.tri_vertices, self.vertex_tri_offsets, self.vertex_tris,
                           self.vertex_cell, self.replica_cells, self.vertex_offset, self.cell_centre,
                           self.cell_extent, self.box, float(dt), self.impulse_quantum],
-                  outputs=[x, v, self.vertex_impulse_fixed, self.counters], device=self.device)
+                  outputs=[x, v, self.vertex_impulse_fixed, self.counters, self.first_crossing], device=self.device)
         wp.launch(apply_vertex_impulses, self.vertex_count,
                   inputs=[self.vertex_offset, particle_mass, self.impulse_quantum],
                   outputs=[self.vertex_impulse_fixed, v], device=self.device)

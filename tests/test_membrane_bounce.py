@@ -95,25 +95,35 @@ LIST_CUTOFF, LIST_SKIN = 1.0, 0.2
 @wp.kernel
 def _list_membrane_pairs(x: wp.array(dtype=wp.vec3), n_fluid: int, box: nb.Box, radius: float, capacity: int,
                          index: wp.array2d(dtype=wp.int32), count: wp.array(dtype=wp.int32)):
-    """Brute-force Verlet list of fluid particle i: a fluid neighbour first (an entry the bounce must
-    skip), then every membrane vertex within ``radius`` (minimum image)."""
+    """Brute-force Verlet list of particle i (minimum image), as full as the real one where the bounce
+    reads it: fluid particle i lists a fluid neighbour first (an entry the bounce must skip), then
+    every membrane vertex within ``radius``; membrane vertex i lists the next vertex first (skipped
+    too), then every fluid particle within ``radius``."""
     i = wp.tid()
-    index[0, i] = (i + 1) % n_fluid
+    n = x.shape[0]
+    lo = n_fluid
+    hi = n
+    if i < n_fluid:
+        index[0, i] = (i + 1) % n_fluid
+    else:
+        index[0, i] = n_fluid + (i - n_fluid + 1) % (n - n_fluid)
+        lo = 0
+        hi = n_fluid
     c = int(1)
-    for j in range(n_fluid, x.shape[0]):
+    for j in range(lo, hi):
         if wp.length(nb.box_displacement(x[i] - x[j], box)) < radius and c < capacity:
             index[c, i] = j
             c += 1
     count[i] = c
 
 
-def membrane_list(x, n_fluid, box, cutoff=LIST_CUTOFF, capacity=400):
+def membrane_list(x, n_fluid, box, cutoff=LIST_CUTOFF, capacity=1500):
     """The Verlet list the bounce reads (``index`` [capacity, N], ``count`` [N], ``cutoff``), built at x
-    with radius cutoff + skin; fluid–fluid pairs are left out but one (the bounce ignores them)."""
+    with radius cutoff + skin; pairs of one kind are left out but one (the bounce ignores them)."""
     n = len(x)
     index = wp.zeros((capacity, n), dtype=wp.int32, device=DEVICE)
     count = wp.zeros(n, dtype=wp.int32, device=DEVICE)
-    wp.launch(_list_membrane_pairs, n_fluid, inputs=[x, n_fluid, box, cutoff + LIST_SKIN, capacity],
+    wp.launch(_list_membrane_pairs, n, inputs=[x, n_fluid, box, cutoff + LIST_SKIN, capacity],
               outputs=[index, count], device=DEVICE)
     assert count.numpy().max() < capacity
     return types.SimpleNamespace(index=index, count=count, cutoff=cutoff)

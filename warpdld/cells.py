@@ -171,7 +171,8 @@ class CellsInFluid:
         self.cell_replica = np.zeros(cell_count, np.int32) if cell_replica is None else np.asarray(cell_replica,
                                                                                                    np.int32)
         self.bounce = MembraneBounce(self.membrane.tri_vertices, self.membrane.vertex_cell, vertex_offset, box,
-                                     device=self.device, cell_replica=self.cell_replica)
+                                     device=self.device, cell_replica=self.cell_replica,
+                                     particle_count=particle_count)
         cutoff = coupling.cutoff_um or fluid_params.cutoff
         if not 0.0 < cutoff <= fluid_params.cutoff:
             raise InputError("coupling.cutoff_um", coupling.cutoff_um, f"0 or in (0, {fluid_params.cutoff:g}] "
