@@ -1,8 +1,8 @@
 #!/usr/bin/env bash
 # The GPU rows that docs/benchmarks.md and docs/validation.md wait for, in priority order, each
 # time-boxed, on one card in one call: HEAD's flow-only and RBC step beside an old commit's, the
-# batched-replica table (R = 1, 4, 16, 64), the graph-capture test, the step profile, the yardstick, the cell in fluid
-# at full size, batch = alone bitwise on CUDA, the 1e6-particle fluid step.
+# step profiles, the batched-replica table (R = 1, 4, 16, 64), the graph-capture test, the yardstick,
+# the 1e6-particle fluid step, the cell in fluid at full size, batch = alone bitwise on CUDA.
 #   tools/run_gpu_rows.sh OUT_DIR [OLD_TREE [YARDSTICK]]
 # The time boxes add up to 700 s; go_a.sh cuts the whole at 545 s, so the last rows may not come.
 # OLD_TREE: a snapshot of the old commit (git archive d3f129a | tar -x -C OLD_TREE), run with its
@@ -22,12 +22,12 @@ if [ -n "$old" ]; then
   echo "old tree $old: $(cat "$old/COMMIT" 2>/dev/null)" | tee -a "$log"
   (cd "$old" && PYTHONPATH="${PYTHONPATH%%:*}:$PWD" timeout 70 python3 tools/bench_scene.py scenes/dld_flow.toml scenes/dld_rbc.toml --device cuda:0 --steps 800 --warmup 100 2>&1 | quiet | tail -6) | tee -a "$log"
 fi
+timeout 40 python3 tools/profile_step.py scenes/dld_rbc.toml --device cuda:0 --warmup 30 --steps 20 2>&1 | quiet | tail -25 | tee "$out/profile_rbc.txt"
+timeout 40 python3 tools/profile_step.py scenes/dld_flow.toml --device cuda:0 --warmup 30 --steps 20 2>&1 | quiet | tail -16 | tee "$out/profile_flow.txt"
 timeout 120 python3 tools/bench_batch.py scenes/dld_rbc.toml --device cuda:0 --replicas 1 4 16 64 --seeds 2 --steps 200 --warmup 40 2>&1 | tee "$out/bench_batch.raw" | quiet | tail -9 | tee -a "$log"
 WARPDLD_TEST_DEVICE=cuda:0 timeout 60 python3 -m pytest -q -p no:cacheprovider tests/test_graph_capture.py tests/test_replica_sums.py 2>&1 | tail -2 | tee -a "$log"
-timeout 40 python3 tools/profile_step.py scenes/dld_rbc.toml --device cuda:0 --warmup 30 --steps 20 2>&1 | quiet | tail -25 | tee "$out/profile_rbc.txt"
 [ -f "$yardstick" ] && timeout 25 python3 "$yardstick" 1000000 list cuda:0 100 2>&1 | tail -3 | tee -a "$log"
+timeout 40 python3 tools/bench_fluid.py --device cuda --n 1e6 --steps 200 --modes list+reorder+graph 2>&1 | tail -2 | tee -a "$log"
 timeout 110 python3 -m warpdld validate cell-in-fluid --device cuda:0 --json 2>&1 | grep '^{' | tee -a "$out/validation.jsonl" | cut -c1-160 | tee -a "$log"
 WARPDLD_TEST_DEVICE=cuda:0 timeout 110 python3 -m pytest -q -p no:cacheprovider tests/test_batch.py 2>&1 | tail -2 | tee -a "$log"
-timeout 40 python3 tools/bench_fluid.py --device cuda --n 1e6 --steps 200 --modes list+reorder+graph 2>&1 | tail -2 | tee -a "$log"
-timeout 40 python3 tools/profile_step.py scenes/dld_flow.toml --device cuda:0 --warmup 30 --steps 20 2>&1 | quiet | tail -16 | tee "$out/profile_flow.txt"
 date -u | tee -a "$log"
