@@ -92,9 +92,22 @@ def test_a_settled_miss_rescales_the_body_force_by_target_over_measured(tmp_path
     assert model.replica_body_force.numpy()[0, 0] == pytest.approx(again.body_force, rel=1e-6)
 
 
+def test_a_miss_far_beyond_the_drift_rescales_while_still_drifting(tmp_path, monkeypatch):
+    """The paper's cell on an H100 (session 24): u_max 494 µm/s against 1000 with a 7 % drift between
+    the halves. A 51 % miss is no transient of 7 %: the force is scaled by 1000/494 and the next,
+    settled round is within 5 % (no warning)."""
+    scripted_flow(monkeypatch, [(494.0, 511.0, 475.0), (1010.0, 1005.0, 1015.0)])
+    lines = []
+    dev = fp.develop_flow(scene_from_dict(PLATES), "cpu", str(tmp_path), log=lines.append)
+    r1, r2 = dev.rounds
+    assert not r1["settled"] and r2["settled"]
+    assert r2["body_force_pN"] == pytest.approx(r1["body_force_pN"] * 1000.0 / 494.0, rel=1e-6)
+    assert dev.measured["u_max_um_s"] == 1010.0 and not any("warning" in line for line in lines)
+
+
 @pytest.mark.parametrize("case", ["developing", "explicit force"])
 def test_no_rescale_while_developing_or_for_an_explicit_body_force(tmp_path, monkeypatch, case):
-    if case == "developing":  # the halves differ by 10 %: a transient, not the steady response
+    if case == "developing":  # the halves differ by 10 %, the miss is 20 %: maybe a transient
         scripted_flow(monkeypatch, [(800.0, 760.0, 840.0)])
         scene = scene_from_dict(PLATES)
     else:

@@ -11,11 +11,15 @@ in the drive) and develops further, and then appends the cell to that developed 
 
 Length (``flow.prerun_steps``; 0 = :func:`default_prerun_steps`, six viscous times G²ρ/η): the first
 two thirds develop the flow, the last third is averaged. The flow counts as settled when the two
-halves of that window give u_max within 2.5 %. When it has settled but u_max misses the target by
-more than 5 %, the body force is scaled by target/measured (never an explicit
-``flow.body_force_pN``, which is the user's drive) and a further round develops and averages one
-third each (at most :data:`MAX_ROUNDS` rounds in all). A pre-run that ends unsettled (no rescale then:
-it would chase a transient) or off target says so, and its numbers are used as measured.
+halves of that window give u_max within 2.5 %. When u_max misses the target by more than 5 %, and
+the window has settled or the miss is more than :data:`MISS_OVER_DRIFT` times the drift between its
+halves (a miss that no transient of that size explains: the paper's cell developed u_max = 494 µm/s
+against 1000 with a 7 % drift on an H100 in session 24, and was left at half its Ca's flow rate), the
+body force is scaled by target/measured (never an explicit ``flow.body_force_pN``, which is the
+user's drive) and a further round develops and averages one third each (at most :data:`MAX_ROUNDS`
+rounds in all). A smaller miss while the flow still drifts is not rescaled (it would chase a
+transient). A pre-run that ends unsettled or off target says so, and its numbers are used as
+measured.
 
 The developed state is a reusable artefact: a directory of checkpoint files (``warpdld.io.checkpoint``
 format, written atomically), one per :func:`cache_key` — a hash of everything that shapes the flow:
@@ -43,10 +47,12 @@ from .fluid import CYTOSOL_MASS
 #: Seed of the pre-run's fluid block, velocities and noise (the cache is independent of run.seed).
 PRERUN_SEED = 7001
 #: Version of what a cache file holds; bump it when the arrays or their meaning change.
-STATE_FORMAT = 2  # 2: the first half kick sees every force term; samplers sampled in CUDA graphs
+STATE_FORMAT = 3  # 2: the first half kick sees every force term; samplers sampled in CUDA graphs; 3: rescale rule
 #: Relative miss of u_max that triggers a body-force rescale and another round.
 UMAX_TOLERANCE = 0.05
 MAX_ROUNDS = 3
+#: A miss of u_max this many times the drift between the window's halves is rescaled even while drifting.
+MISS_OVER_DRIFT = 3.0
 _SAMPLE_INTERVAL = 10  # steps between flow samples (as the run job's samplers)
 
 
@@ -193,9 +199,11 @@ def _develop(scene, flow_scene, device, key, key_data, path, log) -> DevelopedFl
             f"(target {target:.4g}), U_ave {measured['U_ave_um_s']:.4g} µm/s, u_max drift over the window "
             f"{100 * drift:+.1f} %" + ("" if settled else " (still developing)"))
         miss = measured["u_max_um_s"] / target - 1.0
-        # unsettled: a rescale would chase a transient (the warning below says so); an explicit
-        # flow.body_force_pN is the user's drive, never rescaled
-        if not settled or abs(miss) <= UMAX_TOLERANCE or scene.flow.body_force_pN > 0.0 or k == MAX_ROUNDS - 1:
+        # a small miss while drifting: a rescale would chase a transient (the warning below says so);
+        # an explicit flow.body_force_pN is the user's drive, never rescaled
+        beyond_transient = settled or abs(miss) > MISS_OVER_DRIFT * abs(drift)
+        if (not beyond_transient or abs(miss) <= UMAX_TOLERANCE or scene.flow.body_force_pN > 0.0
+                or k == MAX_ROUNDS - 1):
             break
         develop = third
         scale = target / measured["u_max_um_s"]
