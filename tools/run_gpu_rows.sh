@@ -1,11 +1,12 @@
 #!/usr/bin/env bash
 # The GPU rows that docs/benchmarks.md and docs/validation.md wait for, in priority order, each
 # time-boxed, on one card in one call: HEAD's flow-only and RBC step beside an old commit's, the
-# step profiles, the batched-replica table (R = 1, 4, 16, 64), the graph-capture test, the yardstick,
-# the 1e6-particle fluid step, the cell in fluid at full size, batch = alone bitwise on CUDA.
+# step profiles, where the pair passes spend their time, the batched-replica table (R = 1, 4, 16,
+# 64), the graph-capture test, the yardstick, the 1e6-particle fluid step, the cell in fluid at full
+# size, batch = alone bitwise on CUDA (225 s in all on an H100 in session 24).
 #   tools/run_gpu_rows.sh OUT_DIR [OLD_TREE [YARDSTICK]]
-# The time boxes add up to 700 s; go_a.sh cuts the whole at 545 s, so the last rows may not come.
-# OLD_TREE: a snapshot of the old commit (git archive d3f129a | tar -x -C OLD_TREE), run with its
+# The time boxes add up to 740 s; go_a.sh cuts the whole at 545 s, so the last rows may not come.
+# OLD_TREE: a snapshot of the old commit (git archive 4f2fb68 | tar -x -C OLD_TREE), run with its
 # own tools; YARDSTICK: ../shared/tools/yardstick_sdpd.py (copied where ../shared is not reachable).
 set -u
 out=${1:?usage: tools/run_gpu_rows.sh OUT_DIR [OLD_TREE [YARDSTICK]]}
@@ -24,6 +25,7 @@ if [ -n "$old" ]; then
 fi
 timeout 40 python3 tools/profile_step.py scenes/dld_rbc.toml --device cuda:0 --warmup 30 --steps 20 2>&1 | quiet | tail -25 | tee "$out/profile_rbc.txt"
 timeout 40 python3 tools/profile_step.py scenes/dld_flow.toml --device cuda:0 --warmup 30 --steps 20 2>&1 | quiet | tail -16 | tee "$out/profile_flow.txt"
+timeout 40 python3 tools/probe_pair_passes.py scenes/dld_rbc.toml --device cuda:0 2>&1 | quiet | tail -9 | tee "$out/probe_pair_passes.txt" | tee -a "$log"
 timeout 120 python3 tools/bench_batch.py scenes/dld_rbc.toml --device cuda:0 --replicas 1 4 16 64 --seeds 2 --steps 200 --warmup 40 2>&1 | tee "$out/bench_batch.raw" | quiet | tail -9 | tee -a "$log"
 WARPDLD_TEST_DEVICE=cuda:0 timeout 60 python3 -m pytest -q -p no:cacheprovider tests/test_graph_capture.py tests/test_replica_sums.py 2>&1 | tail -2 | tee -a "$log"
 [ -f "$yardstick" ] && timeout 25 python3 "$yardstick" 1000000 list cuda:0 100 2>&1 | tail -3 | tee -a "$log"

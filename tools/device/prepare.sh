@@ -5,9 +5,9 @@
 # yardstick). Run from the repository root after `python3 -m pip install -e ".[test]"`; about 5 min.
 #   bash tools/device/prepare.sh [OLD_COMMIT]
 set -euo pipefail
-# d3f129a: the step as timed in session 23 (before the block sums and the bounce box test); 360e475
-# (session 4) was timed against it then (docs/benchmarks.md)
-old=${1:-d3f129a}
+# 4f2fb68: the step as timed in session 24 on an H100 (the bounce from the triangles' side); d3f129a
+# (session 23's step) was timed against it then (docs/benchmarks.md)
+old=${1:-4f2fb68}
 ver=$(python3 -c 'import importlib.metadata as m; print(m.version("warp-lang"))')
 ../shared/tools/gpu-warp-bundle "$ver" 2>&1 | grep -v WARNING
 # the bundle leaves out Warp's CPU compiler library, but a GPU build still runs CPU kernels (the

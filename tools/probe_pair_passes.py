@@ -1,0 +1,91 @@
+"""Where the SDPD pair passes of a scene with a cell spend their time (CUDA activity timing).
+
+    python3 tools/probe_pair_passes.py scenes/dld_rbc.toml --device cuda:0 [--warmup 60] [--repeat 50]
+
+On an H100 (session 24) the force pass took 0.310 ms per step with the paper's cell against 0.145 ms
+in the same DLD cell without it, and the density pass 0.095 against 0.059, on the same particles and
+list lengths (docs/benchmarks.md). This times, on the state after ``--warmup`` steps, the scene's own
+density and force kernels launched over all particles and over the fluid and walls only (the
+membrane vertices, a tail of 1000 threads with ~150-entry lists, left out), and the kernels without
+the membrane branches (``sdpd_kernels(False, ...)``) over the fluid and walls, the difference being
+the cost of the fluid–membrane branch inside the pair loop. Outputs go to scratch arrays; the
+numbers are timings only, not physics. Prints a Markdown table and one JSON line.
+"""
+import argparse
+import json
+import sys
+
+import warp as wp
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("scene")
+    ap.add_argument("--device", default="cuda:0")
+    ap.add_argument("--warmup", type=int, default=60)
+    ap.add_argument("--repeat", type=int, default=50)
+    args = ap.parse_args(argv)
+    wp.config.quiet = True
+    from warpdld.builder import build
+    from warpdld.kernels.sdpd_forces import sdpd_kernels
+    from warpdld.kernels.sdpd_smoothing import KERNEL_KINDS
+    from warpdld.scene import load_scene
+    from warpdld.simulation import Simulation
+
+    if not wp.get_device(args.device).is_cuda:
+        print(f"probe_pair_passes: --device: got {args.device}, expected a CUDA device", file=sys.stderr)
+        return 2
+    scene = load_scene(args.scene, [])
+    model, state, walls, meta = build(scene, args.device)
+    sim = Simulation(model, state, meta["params"], device=args.device, seed=scene.run.seed, walls=walls,
+                     cells=meta["cells"])
+    for _ in range(args.warmup):
+        sim.step()
+    m, s, p, nb = sim.model, sim.state, sim.params, sim.neighbours
+    n, first = m.particle_count, sim.membrane_first
+    wall_pressure = sim.walls.wall_pressure_term if sim.walls is not None else sim._no_wall_pressure
+    density_out = (wp.zeros(n, dtype=float, device=args.device), wp.zeros(n, dtype=wp.vec2, device=args.device))
+    force_out = (wp.zeros(n, dtype=wp.vec3, device=args.device), wp.zeros(n, dtype=wp.vec3, device=args.device))
+
+    def density(kernel, dim, membrane_first):
+        wp.launch(kernel, dim, inputs=[s.particle_x, m.particle_type, m.particle_replica, m.replica_active,
+                                       wall_pressure, m.box, membrane_first, KERNEL_KINDS[p.kernel], p.cutoff,
+                                       sim.replica_density_ref, p.p0, p.alpha, p.b, nb.index, nb.count],
+                  outputs=list(density_out), device=args.device)
+
+    def force(kernel, dim, membrane_first):
+        wp.launch(kernel, dim, inputs=[s.particle_x, s.particle_v, s.particle_omega, m.particle_id, m.particle_type,
+                                       m.particle_replica, sim.replica_seed, m.replica_active, sim.replica_contrast,
+                                       sim.pressure_terms, m.box, sim.coefficients, membrane_first, sim._coupling,
+                                       s.step_counter, nb.index, nb.count],
+                  outputs=list(force_out), device=args.device)
+
+    plain_density, plain_force = sdpd_kernels(False, sim.has_contrast)
+    variants = {
+        "density, scene's kernel, all particles": lambda: density(sim._density_kernel, n, first),
+        "density, scene's kernel, fluid and walls only": lambda: density(sim._density_kernel, first, first),
+        "density, no membrane branch, fluid and walls": lambda: density(plain_density, first, n),
+        "force, scene's kernel, all particles": lambda: force(sim._force_kernel, n, first),
+        "force, scene's kernel, fluid and walls only": lambda: force(sim._force_kernel, first, first),
+        "force, no membrane branch, fluid and walls": lambda: force(plain_force, first, n),
+    }
+    rows = {}
+    for name, launch in variants.items():
+        launch()  # load the module outside the timing
+        wp.synchronize_device(args.device)
+        wp.timing_begin(cuda_filter=wp.TIMING_KERNEL)
+        for _ in range(args.repeat):
+            launch()
+        results = wp.timing_end()
+        rows[name] = sum(r.elapsed for r in results) / args.repeat
+    print(f"{wp.get_device(args.device).name}, {n} particles ({n - first} membrane vertices), list capacity "
+          f"{nb.index.shape[0]}; command: python3 {' '.join(sys.argv)}")
+    print("| launch | ms |\n|---|---|")
+    for name, ms in rows.items():
+        print(f"| {name} | {ms:.4f} |")
+    print(json.dumps({"scene": args.scene, "device_name": wp.get_device(args.device).name, "ms": rows}))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
