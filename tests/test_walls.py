@@ -235,8 +235,8 @@ def test_walls_carry_the_fluids_mean_pressure_term():
 
 def test_shear_drive_moves_the_plates_and_holds_the_couette_profile():
     """`flow.drive = "shear"`: no body force, the frozen plate particles carry ∓γ̇h/2 along x, the walls'
-    no-slip targets are those velocities, and after 600 steps the fluid still follows the line
-    between them (mean of the top and bottom quarters near ±¾ of the plate speed)."""
+    no-slip targets are those velocities, and over steps 400–600 the fluid follows the line between
+    them (mean of the top and bottom quarters near ±¾ of the plate speed)."""
     from warpdld.errors import InputError
 
     scene = scene_from_dict({"geometry": {"kind": "plates", "box_um": [5.0, 5.0, 5.0]},
@@ -250,11 +250,16 @@ def test_shear_drive_moves_the_plates_and_holds_the_couette_profile():
     assert np.all(v[top, 0] == np.float32(speed)) and np.all(v[bottom, 0] == np.float32(-speed))
     np.testing.assert_allclose(walls.surface_velocity.numpy()[:2, 0], [-speed, speed], rtol=1e-6)
     sim = Simulation(model, state, meta["params"], device="cpu", seed=1, walls=walls)
-    sim.run(600)
-    x, v, t = state.particle_x.numpy(), state.particle_v.numpy(), model.particle_type.numpy()
-    fluid = t == FLUID_OUTER
-    upper = v[fluid & (x[:, 2] > 3.75), 0].mean() / speed
-    lower = v[fluid & (x[:, 2] < 1.25), 0].mean() / speed
+    sim.run(400)
+    # one snapshot of a quarter's ~280 particles scatters by ±0.15 of the plate speed (thermal noise):
+    # average 20 snapshots, 10 steps apart
+    quarters = np.zeros(2)
+    for _ in range(20):
+        sim.run(10)
+        x, v, t = state.particle_x.numpy(), state.particle_v.numpy(), model.particle_type.numpy()
+        fluid = t == FLUID_OUTER
+        quarters += [v[fluid & (x[:, 2] > 3.75), 0].mean() / speed, v[fluid & (x[:, 2] < 1.25), 0].mean() / speed]
+    upper, lower = quarters / 20
     assert 0.6 < upper < 0.9 and -0.9 < lower < -0.6
     assert np.all(v[t == WALL, 0][x[t == WALL, 2] > 2.5] == np.float32(speed))  # plates keep their speed
     with pytest.raises(InputError, match="flow.drive"):

@@ -13,7 +13,7 @@ import sys
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 KEYS = ("force_pN", "config", "row_shift_um", "match_wall_pressure", "inner_viscosity_ratio", "viscosity_ratio",
-        "cytosol_mass", "seed", "shear_rate_per_s",
+        "cytosol_mass", "viscosity_calibration", "seed", "shear_rate_per_s",
         "particles", "steps")
 
 

@@ -53,11 +53,11 @@ REYNOLDS_TARGET = 0.25
 #: at Re 0.2, Ma 0.005 (c ≈ 158 µm/τ); at the default Re 0.25, Ma 0.008 (c ≈ 100–110 µm/τ, a softer
 #: fluid) the same quick box flows 0.926 × as thick (0.919 ± 0.02 over fc 0.4–1.6 against 0.992 ± 0.013,
 #: docs/fluid.md "Time step"), so the friction is raised by 1 + (1/0.926 − 1)/0.684 (the slope of the
-#: time, now ``INNER_FRICTION_SLOPE``) = 1.117: 1.42/1.117 = 1.27 (CPU quick box, ±0.04; to be confirmed
-#: by the full GPU viscosity case).
-#: Configurations not measured get 1 (uncalibrated),
-#: which the parameter report says.
-VISCOSITY_CALIBRATION = {("lucy", 9.0): 1.27}
+#: time, now ``INNER_FRICTION_SLOPE``) = 1.117: 1.42/1.117 = 1.27 (CPU quick box, ±0.04). The full-size
+#: case then gave 1.027 ± 0.004 × η_input at 1.27 (eight seeds, H100, session 24) and 0.991 ± 0.003 at
+#: 1.30 (four seeds, CPU): interpolated, 1.29 (docs/fluid.md "Viscosity calibration").
+#: Configurations not measured get 1 (uncalibrated), which the parameter report says.
+VISCOSITY_CALIBRATION = {("lucy", 9.0): 1.29}
 
 
 #: How the cytosol's C η is realised (docs/cells.md, "Viscosity contrast"): its pairs get the friction
