@@ -168,8 +168,10 @@ def test_rbc_dld_job_runs_with_cell_output_analysis_and_usd(tmp_path):
     the CPU: cell frames, stats, the cell summary and the USD mesh trajectory are written, and nothing
     ends inside the post or the plates."""
     out = tmp_path / "rbc"
+    # a 60-step pre-run's u_max is noise (±40 %), which can put Re over the guard: run.force lets it start
     assert main(["run", "scenes/dld_rbc.toml", "--out", str(out), "--device", "cpu", "-o", "run.steps=6",
-                 "-o", "output.interval=3", "-o", "flow.prerun_steps=60", "--flow-cache", str(tmp_path / "flows")]) == 0
+                 "-o", "output.interval=3", "-o", "flow.prerun_steps=60", "-o", "run.force=true",
+                 "--flow-cache", str(tmp_path / "flows")]) == 0
     with h5py.File(out / "out.h5") as f:
         assert f["fields/cell/vertices_um"].shape == (2, 1000, 3)
         assert f["static/cell/triangles"].shape == (1996, 3)

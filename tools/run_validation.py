@@ -60,7 +60,18 @@ def main(argv=None) -> int:
     ap.add_argument("--device", default="cuda:0")
     ap.add_argument("--quick", action="store_true")
     ap.add_argument("--out", required=True, help="JSON-lines file to append rows to")
+    ap.add_argument("--viscosity-calibration", type=float, default=0.0,
+                    help="run with this factor instead of fluid.VISCOSITY_CALIBRATION's (lucy, 9 per h³); "
+                         "each row records it (docs/fluid.md, 'Viscosity calibration')")
     args = ap.parse_args(argv)
+    if args.viscosity_calibration:
+        if not 0.5 <= args.viscosity_calibration <= 3.0:
+            print(f"run_validation: --viscosity-calibration: got {args.viscosity_calibration:g}, expected a factor "
+                  "in [0.5, 3]", file=sys.stderr)
+            return 2
+        import warpdld.fluid as fluid
+
+        fluid.VISCOSITY_CALIBRATION[("lucy", 9.0)] = args.viscosity_calibration
 
     import warp as wp
 
@@ -78,6 +89,8 @@ def main(argv=None) -> int:
             t0 = time.perf_counter()
             stamp = {"device_name": device_name, "date": datetime.date.today().isoformat(), "command": command,
                      **where}
+            if args.viscosity_calibration:
+                stamp["viscosity_calibration"] = args.viscosity_calibration
             try:
                 rows = [r.as_dict() for r in get_case(name)(args.device, args.quick, **options)]
             except Exception as e:  # a broken case must not hide the others' results

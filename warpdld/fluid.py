@@ -55,9 +55,10 @@ REYNOLDS_TARGET = 0.25
 #: docs/fluid.md "Time step"), so the friction is raised by 1 + (1/0.926 − 1)/0.684 (the slope of the
 #: time, now ``INNER_FRICTION_SLOPE``) = 1.117: 1.42/1.117 = 1.27 (CPU quick box, ±0.04). The full-size
 #: case then gave 1.027 ± 0.004 × η_input at 1.27 (eight seeds, H100, session 24) and 0.991 ± 0.003 at
-#: 1.30 (four seeds, CPU): interpolated, 1.29 (docs/fluid.md "Viscosity calibration").
+#: 1.30 (four seeds, CPU), so 1.29 would centre η; but at 1.29 the quick spin case moved from 1.010 to
+#: 1.058 (three seeds each), which is not understood, so 1.27 stays (docs/fluid.md "Viscosity calibration").
 #: Configurations not measured get 1 (uncalibrated), which the parameter report says.
-VISCOSITY_CALIBRATION = {("lucy", 9.0): 1.29}
+VISCOSITY_CALIBRATION = {("lucy", 9.0): 1.27}
 
 
 #: How the cytosol's C η is realised (docs/cells.md, "Viscosity contrast"): its pairs get the friction
