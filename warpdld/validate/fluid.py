@@ -382,7 +382,10 @@ def _measured_equation_of_state(params, cells, device, quick: bool):
 
 @register("compressibility")
 def compressibility(device: str, quick: bool, **opts) -> list[Row]:
-    """Soft fluid (c = 20 µm/τ design), three measurements of its compressibility:
+    """Sound speed of a soft fluid (c = 20 µm/τ design) three ways: a standing wave, the measured
+    equation of state and S(k).
+
+    The three measurements of its compressibility:
 
     1. the speed c_wave of a standing sound wave v_x = A sin(kx) (longest mode of a long box) from a
        damped-cosine fit of its amplitude, c_wave = √(ω² + γ²)/k;

@@ -154,6 +154,8 @@ def _compare_full(name, x, x_wp, types, box, rc, vl, device):
 
 @register("neighbours")
 def case_neighbours(device: str, quick: bool, seed: int = 7) -> list[Row]:
+    """The cell-list Verlet list against a brute-force reference: random and lattice particles in periodic
+    boxes with and without a row shift, and a DLD-like box open in z."""
     rng = np.random.default_rng(seed)
     rows: list[Row] = []
     for name, pos, L, periodic, shift, rc in _configs(quick, rng):

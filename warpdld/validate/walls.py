@@ -181,7 +181,10 @@ def case_poiseuille(device: str, quick: bool, seed: int = 1, h5: str = "", numbe
                     cutoff: float = 0.0, length: float = 0.0, shear_gain: float = -1.0, steps: int = 0,
                     density_gain: float = 0.0, density_layers: int = 0,
                     match_wall_pressure: int = -1) -> list[Row]:
-    """Options: ``number_density`` [µm⁻³], ``cutoff`` [µm], ``length`` (cube edge [µm]) override the
+    """Body-force Poiseuille flow between frozen-particle plates: η, slip, near-wall density and no
+    particle inside a wall, against the analytic profile.
+
+    Options: ``number_density`` [µm⁻³], ``cutoff`` [µm], ``length`` (cube edge [µm]) override the
     sizes of the quick/full versions (0: theirs); ``shear_gain`` the adaptive shear gain (< 0: default);
     ``steps`` the total (1/7 develops); ``density_gain``, ``density_layers`` the adaptive density force
     (0: the defaults); ``match_wall_pressure`` 1/0 turns the walls' pressure matching on/off (−1: default)."""
