@@ -22,7 +22,10 @@ r (``contrast_row``; a pair never crosses replicas, so i's replica decides), rea
 density pass marks inner particles by a negative 1/d in their pressure terms, so the force pass tells
 them apart from the one 8-byte load it makes anyway.
 
-Thread i writes only f[i] and torque[i] (pairs are stored from both sides; no atomics).
+Thread i writes only f[i] and torque[i] (pairs are stored from both sides; no atomics); a membrane
+vertex's f comes from ``membrane_pair_forces`` (one thread per entry of its list, each pair's force
+into a scratch column) and ``sum_membrane_pair_forces`` (the column summed in list order), which
+``Simulation`` launches after the force pass.
 Walls (v = 0, ω = 0, d = d0) enter as ordinary neighbours; they get no list, so their f is 0.
 Membrane vertices are the particles from ``membrane_first`` on (a contiguous tail the cell reordering
 leaves in place, so one index compare, no type load, tells them apart): fluid–membrane pairs get the
@@ -148,24 +151,69 @@ def _pair_sum(has_membrane: bool, has_contrast: bool, split_friction: bool):
     return pair_sum
 
 
-@wp.func
-def membrane_vertex_sum(i: int, x: wp.array(dtype=wp.vec3), v: wp.array(dtype=wp.vec3),
-                        particle_id: wp.array(dtype=wp.int32), particle_type: wp.array(dtype=wp.int32),
-                        pressure_terms: wp.array(dtype=wp.vec2), box: Box, contrast: wp.vec4,
-                        membrane_first: int, coupling: CouplingCoefficients, key: wp.uint32,
-                        index: wp.array2d(dtype=wp.int32), count: wp.array(dtype=wp.int32)) -> wp.vec3:
-    """Force on membrane vertex i: only the coupling to its fluid neighbours."""
-    xi = x[i]
-    vi = v[i]
-    id_i = particle_id[i]
+@wp.kernel
+def membrane_pair_forces(
+    x: wp.array(dtype=wp.vec3),
+    v: wp.array(dtype=wp.vec3),
+    particle_id: wp.array(dtype=wp.int32),
+    particle_type: wp.array(dtype=wp.int32),
+    particle_replica: wp.array(dtype=wp.int32),
+    replica_seed: wp.array(dtype=wp.uint32),
+    replica_active: wp.array(dtype=wp.int32),
+    replica_contrast: wp.array(dtype=wp.vec4),
+    pressure_terms: wp.array(dtype=wp.vec2),
+    box: Box,
+    membrane_first: int,
+    coupling: CouplingCoefficients,
+    step_counter: wp.array(dtype=wp.int32),
+    index: wp.array2d(dtype=wp.int32),
+    count: wp.array(dtype=wp.int32),
+    # outputs
+    pair_force: wp.array2d(dtype=wp.vec3),
+):
+    """Thread (q, m): the coupling force [k_BT/µm] on membrane vertex i = membrane_first + m from the
+    q-th entry of its list, into ``pair_force[q, m]`` (exactly 0 for an entry that is no fluid
+    particle, or past the list's end). One thread per pair instead of one per vertex: a vertex lists
+    ~100 fluid neighbours, and the force pass's vertex threads, each looping over them, were its
+    slowest warps (session 24's profile: the pass cost 2.1× the cell-free one)."""
+    q, m = wp.tid()
+    i = membrane_first + m
+    rep = particle_replica[i]
+    if replica_active[rep] == 0:  # a frozen replica: its forces are not used
+        return
+    f = wp.vec3()
+    if q < count[i]:
+        j = index[q, i]
+        if j < membrane_first and is_fluid(particle_type[j]):
+            f = fluid_membrane_force(step_key(replica_seed[rep], step_counter[0]), particle_id[i], particle_id[j],
+                                     box_displacement(x[i] - x[j], replica_box(box, rep)), v[i] - v[j],
+                                     pressure_terms[j][1] < 0.0, replica_contrast[rep], coupling)
+    pair_force[q, m] = f
+
+
+@wp.kernel
+def sum_membrane_pair_forces(
+    particle_replica: wp.array(dtype=wp.int32),
+    replica_active: wp.array(dtype=wp.int32),
+    membrane_first: int,
+    count: wp.array(dtype=wp.int32),
+    pair_force: wp.array2d(dtype=wp.vec3),
+    # outputs
+    f: wp.array(dtype=wp.vec3),
+    torque: wp.array(dtype=wp.vec3),
+):
+    """f [k_BT/µm] of membrane vertex membrane_first + m: its ``pair_force`` column summed in list
+    order (the order of the former per-vertex loop; the zeros of skipped entries add nothing), torque 0:
+    the membrane's own forces are the ``membrane_*`` terms."""
+    m = wp.tid()
+    i = membrane_first + m
+    if replica_active[particle_replica[i]] == 0:
+        return
     fm = wp.vec3()
-    for k in range(count[i]):
-        j = index[k, i]
-        if j >= membrane_first or not is_fluid(particle_type[j]):
-            continue
-        fm += fluid_membrane_force(key, id_i, particle_id[j], box_displacement(xi - x[j], box), vi - v[j],
-                                   pressure_terms[j][1] < 0.0, contrast, coupling)
-    return fm
+    for q in range(count[i]):
+        fm += pair_force[q, m]
+    f[i] = fm
+    torque[i] = wp.vec3()
 
 
 @functools.lru_cache(maxsize=None)
@@ -209,14 +257,12 @@ def force_kernel(has_membrane: bool = True, has_contrast: bool = True, split_fri
                 return
             key = step_key(replica_seed[rep], step_counter[0])
             box = replica_box(box, rep)
-            torque[i] = wp.vec3()
             if wp.static(has_membrane):
-                if i >= membrane_first:
-                    f[i] = membrane_vertex_sum(i, x, v, particle_id, particle_type, pressure_terms, box,
-                                               replica_contrast[rep], membrane_first, coupling, key, index, count)
+                if i >= membrane_first:  # f, torque from membrane_pair_forces (f_fric, torque_fric 0)
                     f_fric[i] = wp.vec3()
                     torque_fric[i] = wp.vec3()
                     return
+            torque[i] = wp.vec3()
             fi, fr, ti = pair_sum(i, x, v, omega, particle_id, pressure_terms, box, coeff, replica_contrast[rep],
                                   membrane_first, coupling, key, index, count)
             f[i] = fi
@@ -249,7 +295,8 @@ def force_kernel(has_membrane: bool = True, has_contrast: bool = True, split_fri
         torque: wp.array(dtype=wp.vec3),
     ):
         """f[i] [k_BT/µm] and torque[i] [k_BT] from all pairs within the cutoff (overwritten).
-        Particles i >= membrane_first are membrane vertices (membrane_first = particle count: none).
+        Particles i >= membrane_first are membrane vertices (membrane_first = particle count: none),
+        skipped here: ``membrane_pair_forces`` and ``sum_membrane_pair_forces`` write their f, torque.
         The pair noise of particle i's replica r is keyed on replica_seed[r] (uint32 [replicas]) and
         replica-local particle ids, so a replica of a batch draws its run alone's numbers;
         replica_contrast[r] (vec4 [replicas], ``contrast_row``) holds its viscosity contrast."""
@@ -260,10 +307,7 @@ def force_kernel(has_membrane: bool = True, has_contrast: bool = True, split_fri
         key = step_key(replica_seed[rep], step_counter[0])
         box = replica_box(box, rep)
         if wp.static(has_membrane):
-            if i >= membrane_first:
-                f[i] = membrane_vertex_sum(i, x, v, particle_id, particle_type, pressure_terms, box,
-                                           replica_contrast[rep], membrane_first, coupling, key, index, count)
-                torque[i] = wp.vec3()
+            if i >= membrane_first:  # f, torque from membrane_pair_forces and sum_membrane_pair_forces
                 return
         fi, fr, ti = pair_sum(i, x, v, omega, particle_id, pressure_terms, box, coeff, replica_contrast[rep],
                               membrane_first, coupling, key, index, count)

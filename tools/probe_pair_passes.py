@@ -4,12 +4,14 @@
 
 On an H100 (session 24) the force pass took 0.310 ms per step with the paper's cell against 0.145 ms
 in the same DLD cell without it, and the density pass 0.095 against 0.059, on the same particles and
-list lengths (docs/benchmarks.md). This times, on the state after ``--warmup`` steps, the scene's own
-density and force kernels launched over all particles and over the fluid and walls only (the
-membrane vertices, a tail of 1000 threads with ~150-entry lists, left out), and the kernels without
-the membrane branches (``sdpd_kernels(False, ...)``) over the fluid and walls, the difference being
-the cost of the fluid–membrane branch inside the pair loop. Outputs go to scratch arrays; the
-numbers are timings only, not physics. Prints a Markdown table and one JSON line.
+list lengths (docs/benchmarks.md). Since then the membrane vertices' coupling runs as one thread per
+pair (``membrane_pair_forces``, then ``sum_membrane_pair_forces``) instead of one thread per vertex
+inside the force pass. This times, on the state after ``--warmup`` steps, the scene's own density and
+force kernels launched over all particles and over the fluid and walls only, the two vertex kernels,
+and the kernels without the membrane branches (``sdpd_kernels(False, ...)``) over the fluid and
+walls, the difference being the cost of the fluid–membrane branch inside the pair loop. Outputs go
+to scratch arrays; the numbers are timings only, not physics. Prints a Markdown table and one JSON
+line.
 """
 import argparse
 import json
@@ -27,7 +29,7 @@ def main(argv=None) -> int:
     args = ap.parse_args(argv)
     wp.config.quiet = True
     from warpdld.builder import build
-    from warpdld.kernels.sdpd_forces import sdpd_kernels
+    from warpdld.kernels.sdpd_forces import membrane_pair_forces, sdpd_kernels, sum_membrane_pair_forces
     from warpdld.kernels.sdpd_smoothing import KERNEL_KINDS
     from warpdld.scene import load_scene
     from warpdld.simulation import Simulation
@@ -60,6 +62,19 @@ def main(argv=None) -> int:
                                        s.step_counter, nb.index, nb.count],
                   outputs=list(force_out), device=args.device)
 
+    pairs = wp.zeros((nb.index.shape[0], n - first), dtype=wp.vec3, device=args.device)
+
+    def vertex_pairs():
+        wp.launch(membrane_pair_forces, pairs.shape,
+                  inputs=[s.particle_x, s.particle_v, m.particle_id, m.particle_type, m.particle_replica,
+                          sim.replica_seed, m.replica_active, sim.replica_contrast, sim.pressure_terms, m.box, first,
+                          sim._coupling, s.step_counter, nb.index, nb.count], outputs=[pairs], device=args.device)
+
+    def vertex_sums():
+        wp.launch(sum_membrane_pair_forces, pairs.shape[1],
+                  inputs=[m.particle_replica, m.replica_active, first, nb.count, pairs], outputs=list(force_out),
+                  device=args.device)
+
     plain_density, plain_force = sdpd_kernels(False, sim.has_contrast)
     variants = {
         "density, scene's kernel, all particles": lambda: density(sim._density_kernel, n, first),
@@ -68,6 +83,8 @@ def main(argv=None) -> int:
         "force, scene's kernel, all particles": lambda: force(sim._force_kernel, n, first),
         "force, scene's kernel, fluid and walls only": lambda: force(sim._force_kernel, first, first),
         "force, no membrane branch, fluid and walls": lambda: force(plain_force, first, n),
+        "membrane_pair_forces (one thread per vertex-list entry)": vertex_pairs,
+        "sum_membrane_pair_forces": vertex_sums,
     }
     rows = {}
     for name, launch in variants.items():

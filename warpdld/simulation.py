@@ -38,7 +38,8 @@ from warpdld.kernels import integrate as kint
 from warpdld.kernels import reorder
 from warpdld.kernels.membrane_coupling import make_coefficients
 from warpdld.kernels.neighbours import VerletList, wrapped_copy
-from warpdld.kernels.sdpd_forces import contrast_row, sdpd_kernels
+from warpdld.kernels.sdpd_forces import (contrast_row, membrane_pair_forces, sdpd_kernels,
+                                         sum_membrane_pair_forces)
 from warpdld.kernels.sdpd_smoothing import KERNEL_KINDS
 from warpdld.model import MODEL_MUTABLE_ARRAYS, MODEL_PARTICLE_ARRAYS, STATE_PARTICLE_ARRAYS, Model, State
 
@@ -136,6 +137,9 @@ class Simulation:
         # the start × 1.3 + 16 leaves room for density fluctuations and a folding membrane
         self.neighbours.fit_capacity(self._list_positions(), model.particle_type, model.particle_replica,
                                      margin=1.3, extra=16)
+        # the membrane vertices' coupling pairs, one column per vertex (kernels/sdpd_forces.py)
+        self._membrane_pairs = (wp.zeros((self.neighbours.index.shape[0], n - self.membrane_first), dtype=wp.vec3,
+                                         device=self.device) if cells is not None else None)
         self._initial_forces()
 
     # ---- the step -------------------------------------------------------------------------------
@@ -234,6 +238,16 @@ class Simulation:
                           self.pressure_terms, m.box, self.coefficients, self.membrane_first, self._coupling,
                           s.step_counter, nb.index, nb.count],
                   outputs=[s.particle_f, s.particle_torque], device=self.device)
+        if self._membrane_pairs is not None:
+            pairs = self._membrane_pairs
+            wp.launch(membrane_pair_forces, pairs.shape,
+                      inputs=[s.particle_x, s.particle_v, m.particle_id, m.particle_type, m.particle_replica,
+                              self.replica_seed, m.replica_active, self.replica_contrast, self.pressure_terms, m.box,
+                              self.membrane_first, self._coupling, s.step_counter, nb.index, nb.count],
+                      outputs=[pairs], device=self.device)
+            wp.launch(sum_membrane_pair_forces, pairs.shape[1],
+                      inputs=[m.particle_replica, m.replica_active, self.membrane_first, nb.count, pairs],
+                      outputs=[s.particle_f, s.particle_torque], device=self.device)
 
     def _rebuild(self):
         """Reorder (optionally) and rebuild the list: kernels only, so it runs in conditional nodes."""
