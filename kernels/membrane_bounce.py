@@ -44,11 +44,13 @@ a vertex's list (a fluid particle within R) tests the triangles that vertex owns
 a step is spread over ~10⁵ short threads rather than a few thousand long ones (the particle-side scan
 was half of the cell's step on an H200 in session 23). The earliest crossing of each particle is kept
 by an atomic minimum of a 64-bit key (the float32 bits of s, then the triangle), exact and independent
-of the thread order; the bounce kernel reads and clears it. The rare second leg is searched from the
-particle's side: its list entries that are membrane vertices within R (``j >= vertex_offset``), and
-the triangles at those vertices (vertex → triangle adjacency), each once, from its lowest-index vertex
-within R. Either way a pair is passed to the exact test only if the bounding box of the triangle's six
-corners (start and end of the step) meets that of the particle's path (``boxes_apart``). With the
+of the thread order. The second leg of those few particles is searched the same way
+(``find_second_crossings``: the threads whose list entry has a first crossing rebuild its bounce with
+:func:`first_leg` and test the leg against the triangles their vertex owns, with the reach of both
+legs; in session 24 the particle-side scan of that leg, one thread walking its whole list, was most of
+the bounce kernel's 0.068 ms on an H100); the bounce kernel then reads and clears both results. Either
+way a pair is passed to the exact test only if the bounding box of the triangle's six corners (start
+and end of the step) meets that of the particle's path (``boxes_apart``). With the
 paper's mesh l ≈ 0.3–0.6 µm against a 1 µm cutoff, and D, |Δx| of order 1e-3 µm per step; a step with
 R > cutoff for some particle near a cell is counted (``counters[2]``), since crossings could then be
 missed. Only particles within a cell's reach (its largest vertex distance from its centre, plus the
@@ -305,66 +307,42 @@ def contact_weights(t: int, p0: wp.vec3, path: wp.vec3, s: float, tri_vertices: 
 
 
 @wp.func
-def earliest_listed_crossing(
-    i: int,
+def first_leg(
+    key: wp.int64,
     xo: wp.vec3,
-    start: wp.vec3,
     path: wp.vec3,
-    s_start: float,
-    side_hint: float,
-    reach: float,
-    list_index: wp.array2d(dtype=wp.int32),
-    list_count: wp.array(dtype=wp.int32),
-    vertex_offset: int,
-    vertex_count: int,
-    vertex_tri_offsets: wp.array(dtype=wp.int32),
-    vertex_tris: wp.array(dtype=wp.int32),
+    side: float,
+    vi: wp.vec3,
+    dt: float,
     tri_vertices: wp.array2d(dtype=wp.int32),
-    vertex_cell: wp.array(dtype=wp.int32),
-    cell_extent: wp.array(dtype=wp.vec3),
+    vertex_offset: int,
     x_old: wp.array(dtype=wp.vec3),
     x: wp.array(dtype=wp.vec3),
     box: Box,
 ):
-    """(s, triangle, weights, σ, k) of the earliest crossing of the path start → start + path, taken
-    over step times s_start → 1, by a triangle at a listed membrane vertex of particle i within R of
-    xo (its start; ``reach`` = path lengths + margin); triangle -1 and s = 2 if none. The exact test
-    runs with the particle at start - T(k), the image nearest to the triangle's first vertex."""
-    best_s = float(2.0)
-    best_t = int(-1)
-    best_w = wp.vec3(0.0)
-    best_sigma = float(0.0)
-    best_k = wp.vec3i(0, 0, 0)
-    n = wp.min(list_count[i], list_index.shape[0])
-    for q in range(n):
-        m = list_index[q, i] - vertex_offset
-        if m < 0 or m >= vertex_count:
-            continue
-        if not near_vertex(xo, m, vertex_offset, x_old, vertex_cell, cell_extent, reach, box):
-            continue
-        for a in range(vertex_tri_offsets[m], vertex_tri_offsets[m + 1]):
-            t = vertex_tris[a]
-            ia = tri_vertices[t, 0]
-            ib = tri_vertices[t, 1]
-            ic = tri_vertices[t, 2]
-            # tested from its lowest-index vertex within R only (that vertex is listed too)
-            if ia < m and near_vertex(xo, ia, vertex_offset, x_old, vertex_cell, cell_extent, reach, box):
-                continue
-            if ib < m and near_vertex(xo, ib, vertex_offset, x_old, vertex_cell, cell_extent, reach, box):
-                continue
-            if ic < m and near_vertex(xo, ic, vertex_offset, x_old, vertex_cell, cell_extent, reach, box):
-                continue
-            s, w, sigma, k = crossing_of_triangle(t, start, path, s_start, side_hint, tri_vertices, vertex_offset,
-                                                  x_old, x, box)
-            if s >= 0.0:
-                s_step = s_start + s * (1.0 - s_start)
-                if s_step < best_s or (s_step == best_s and t < best_t):
-                    best_s = s_step
-                    best_t = t
-                    best_w = w
-                    best_sigma = sigma
-                    best_k = k
-    return best_s, best_t, best_w, best_sigma, best_k
+    """The bounce of a particle at its earliest crossing ``key`` (of :func:`find_first_crossings`):
+    (triangle, step time s_c, weights w at contact (clamped, summing to 1), σ, image k, contact point
+    [µm] in the cell's frame, bounced velocity v' = 2 u_w - v [µm/τ], end of the second leg p [µm],
+    normal at s = 1 towards the particle). The second-leg search and the bounce both call it, on the
+    same numbers."""
+    best_t = int(key % wp.int64(4294967296))
+    best_s, best_w, best_sigma, best_k = crossing_of_triangle(best_t, xo, path, 0.0, side, tri_vertices, vertex_offset,
+                                                              x_old, x, box)
+    if best_s < 0.0:  # the same function on the same numbers as the search; kept should a compiler differ
+        best_s = wp.cast(wp.int32(key / wp.int64(4294967296)), float)
+        best_w = contact_weights(best_t, xo + lattice_vector(-best_k, box), path, best_s, tri_vertices, vertex_offset,
+                                 x_old, x)
+    ia = vertex_offset + tri_vertices[best_t, 0]
+    ib = vertex_offset + tri_vertices[best_t, 1]
+    ic = vertex_offset + tri_vertices[best_t, 2]
+    w = wp.max(best_w, wp.vec3(0.0))
+    w = w / (w[0] + w[1] + w[2])
+    contact = xo + lattice_vector(-best_k, box) + best_s * path
+    wall_velocity = (w[0] * (x[ia] - x_old[ia]) + w[1] * (x[ib] - x_old[ib]) + w[2] * (x[ic] - x_old[ic])) / dt
+    v_new = 2.0 * wall_velocity - vi
+    p = contact + ((1.0 - best_s) * dt) * v_new
+    normal = best_sigma * wp.normalize(wp.cross(x[ib] - x[ia], x[ic] - x[ia]))
+    return best_t, best_s, w, best_sigma, best_k, contact, v_new, p, normal
 
 
 #: Crossing key of a particle with no crossing found (larger than every key).
@@ -434,19 +412,69 @@ def find_first_crossings(
 
 
 @wp.kernel
+def find_second_crossings(
+    particle_type: wp.array(dtype=wp.int32),
+    particle_replica: wp.array(dtype=wp.int32),
+    x_old: wp.array(dtype=wp.vec3),
+    x: wp.array(dtype=wp.vec3),
+    v: wp.array(dtype=wp.vec3),
+    list_index: wp.array2d(dtype=wp.int32),
+    list_count: wp.array(dtype=wp.int32),
+    tri_vertices: wp.array2d(dtype=wp.int32),
+    owned_tri_offsets: wp.array(dtype=wp.int32),
+    owned_tris: wp.array(dtype=wp.int32),
+    vertex_cell: wp.array(dtype=wp.int32),
+    cell_extent: wp.array(dtype=wp.vec3),
+    vertex_offset: int,
+    box: Box,
+    dt: float,
+    first_crossing: wp.array(dtype=wp.int64),
+    # outputs
+    second_crossing: wp.array(dtype=wp.int32),
+):
+    """Thread (q, m), as :func:`find_first_crossings`, for the few particles j that crossed a triangle
+    (``first_crossing[j]`` set): whether the second leg of j's bounce, contact → p over step times
+    s_c → 1, crosses a triangle owned by m; if so ``second_crossing[j]`` = 1 (the bounce then falls
+    back to the contact point). The candidate rule is the first leg's, with the reach of both legs."""
+    q, m = wp.tid()
+    first = owned_tri_offsets[m]
+    end = owned_tri_offsets[m + 1]
+    if first == end:
+        return
+    iv = vertex_offset + m
+    if q >= wp.min(list_count[iv], list_index.shape[0]):
+        return
+    j = list_index[q, iv]
+    key = first_crossing[j]
+    if key == NO_CROSSING:
+        return
+    box = replica_box(box, particle_replica[j])
+    xo = x_old[j]
+    path = box_displacement(x[j] - xo, box)
+    side = float(1.0)
+    if particle_type[j] == FLUID_INNER:
+        side = -1.0
+    _t, best_s, _w, best_sigma, _k, contact, _v, p, _n = first_leg(key, xo, path, side, v[j], dt, tri_vertices,
+                                                                   vertex_offset, x_old, x, box)
+    second = wp.length(path) + QUERY_MARGIN + wp.length(p - contact)
+    if not near_vertex(xo, m, vertex_offset, x_old, vertex_cell, cell_extent, second, box):
+        return
+    for a in range(first, end):
+        s, _w2, _sigma2, _k2 = crossing_of_triangle(owned_tris[a], contact, p - contact, best_s, best_sigma,
+                                                    tri_vertices, vertex_offset, x_old, x, box)
+        if s >= 0.0:
+            second_crossing[j] = 1
+
+
+@wp.kernel
 def bounce_off_membranes(
     particle_type: wp.array(dtype=wp.int32),
     particle_replica: wp.array(dtype=wp.int32),
     replica_active: wp.array(dtype=wp.int32),
     particle_mass: wp.array(dtype=float),
     x_old: wp.array(dtype=wp.vec3),
-    list_index: wp.array2d(dtype=wp.int32),
-    list_count: wp.array(dtype=wp.int32),
     list_cutoff: float,
     tri_vertices: wp.array2d(dtype=wp.int32),
-    vertex_tri_offsets: wp.array(dtype=wp.int32),
-    vertex_tris: wp.array(dtype=wp.int32),
-    vertex_cell: wp.array(dtype=wp.int32),
     replica_cells: wp.array(dtype=wp.int32),
     vertex_offset: int,
     cell_centre: wp.array(dtype=wp.vec3),
@@ -460,11 +488,12 @@ def bounce_off_membranes(
     vertex_impulse_fixed: wp.array2d(dtype=wp.int64),
     counters: wp.array(dtype=wp.int64),
     first_crossing: wp.array(dtype=wp.int64),
+    second_crossing: wp.array(dtype=wp.int32),
 ):
     """One thread per particle: a fluid particle whose drift x_old → x [µm] crosses a moving triangle
     (vertices x_old → x at ``vertex_offset + m``; the earliest crossing found by
-    :func:`find_first_crossings`, whose key is read and cleared here) is bounced back (module
-    docstring); x, v [µm/τ] updated in place, -m Δv [k_BT τ/µm] added to the triangle's vertices in
+    :func:`find_first_crossings`, whether its second leg crosses again by
+    :func:`find_second_crossings`, both read and cleared here) is bounced back (module docstring); x, v [µm/τ] updated in place, -m Δv [k_BT τ/µm] added to the triangle's vertices in
     ``vertex_impulse_fixed`` [vertex_count, 3] (units of impulse_quantum). counters[0] += bounces,
     counters[1] += fallbacks, counters[2] += particles near a cell whose candidate radius exceeded
     ``list_cutoff`` [µm]."""
@@ -497,7 +526,6 @@ def bounce_off_membranes(
             longest = wp.max(longest, e[2] + 3.0 * e[1])
     if not near:
         return
-    vertex_count = vertex_cell.shape[0]
     side = float(1.0)
     if kind == FLUID_INNER:
         side = -1.0
@@ -506,36 +534,23 @@ def bounce_off_membranes(
         wp.atomic_add(counters, 2, wp.int64(1))
     if key == NO_CROSSING:
         return
-    best_t = int(key % wp.int64(4294967296))
-    best_s, best_w, best_sigma, best_k = crossing_of_triangle(best_t, xo, path, 0.0, side, tri_vertices, vertex_offset,
-                                                              x_old, x, box)
-    if best_s < 0.0:  # the same function on the same numbers as the search; kept should a compiler differ
-        best_s = wp.cast(wp.int32(key / wp.int64(4294967296)), float)
-        best_w = contact_weights(best_t, xo + lattice_vector(-best_k, box), path, best_s, tri_vertices, vertex_offset,
-                                 x_old, x)
+    best_t, best_s, w, best_sigma, best_k, contact, v_new, p, normal = first_leg(
+        key, xo, path, side, v[i], dt, tri_vertices, vertex_offset, x_old, x, box)
     la = tri_vertices[best_t, 0]
     lb = tri_vertices[best_t, 1]
     lc = tri_vertices[best_t, 2]
     ia = vertex_offset + la
     ib = vertex_offset + lb
     ic = vertex_offset + lc
-    w = wp.max(best_w, wp.vec3(0.0))
-    w = w / (w[0] + w[1] + w[2])
     to_cell = lattice_vector(-best_k, box)
-    contact = xo + to_cell + best_s * path
-    wall_velocity = (w[0] * (x[ia] - x_old[ia]) + w[1] * (x[ib] - x_old[ib]) + w[2] * (x[ic] - x_old[ic])) / dt
     vi = v[i]
-    v_new = 2.0 * wall_velocity - vi
-    p = contact + ((1.0 - best_s) * dt) * v_new
-    normal = best_sigma * wp.normalize(wp.cross(x[ib] - x[ia], x[ic] - x[ia]))  # at s = 1, towards the particle
     second = reach + wp.length(p - contact)
     if longest + second > list_cutoff:
         wp.atomic_add(counters, 2, wp.int64(1))
-    _s, again, _w, _sigma, _k = earliest_listed_crossing(
-        i, xo, contact, p - contact, best_s, best_sigma, second, list_index, list_count, vertex_offset, vertex_count,
-        vertex_tri_offsets, vertex_tris, tri_vertices, vertex_cell, cell_extent, x_old, x, box)
+    again = second_crossing[i]
+    second_crossing[i] = 0
     margin = MEMBRANE_MARGIN + rounding_length(contact)
-    if again >= 0:
+    if again != 0:
         p = w[0] * x[ia] + w[1] * x[ib] + w[2] * x[ic] + margin * normal
         wp.atomic_add(counters, 1, wp.int64(1))
     else:
@@ -703,7 +718,6 @@ class MembraneBounce:
             raise ValueError("tri_vertices must list each cell's triangles contiguously, cell by cell")
         self._cell_first = np.concatenate([[0], np.cumsum(np.bincount(cell, minlength=self.cell_count))])
         tri_first = np.concatenate([[0], np.cumsum(np.bincount(self._tri_cell, minlength=self.cell_count))])
-        order = np.argsort(self._tri.ravel(), kind="stable")  # vertex → triangle CSR, triangles ascending
         arr = lambda a, dtype=wp.int32: wp.array(np.ascontiguousarray(a), dtype=dtype, device=self.device)  # noqa: E731
         self.tri_vertices = arr(self._tri)
         self.vertex_cell = arr(cell.astype(np.int32))
@@ -714,14 +728,12 @@ class MembraneBounce:
             raise ValueError("cell_replica must give each cell's replica, non-decreasing from >= 0")
         self.cell_replica = arr(cell_rep)
         self.replica_cells = arr(np.searchsorted(cell_rep, np.arange(cell_rep.max() + 2)).astype(np.int32))
-        self.vertex_tris = arr((order // 3).astype(np.int32))
-        self.vertex_tri_offsets = arr(np.concatenate(
-            [[0], np.cumsum(np.bincount(self._tri.ravel(), minlength=self.vertex_count))]).astype(np.int32))
         owner = self._tri[:, 0]  # triangles by their first vertex, the one that searches for them
         self.owned_tris = arr(np.argsort(owner, kind="stable").astype(np.int32))
         self.owned_tri_offsets = arr(np.concatenate(
             [[0], np.cumsum(np.bincount(owner, minlength=self.vertex_count))]).astype(np.int32))
         self.first_crossing = self._no_crossings(particle_count)
+        self.second_crossing = wp.zeros(particle_count, dtype=wp.int32, device=self.device)
         self.cell_area = wp.zeros(self.cell_count, dtype=float, device=self.device)
         self.cell_volume = wp.zeros(self.cell_count, dtype=float, device=self.device)
         self.cell_centre = wp.zeros(self.cell_count, dtype=wp.vec3, device=self.device)
@@ -765,19 +777,24 @@ class MembraneBounce:
             self.measure(x_old, x)
         if self.first_crossing.shape[0] != len(particle_type):
             self.first_crossing = self._no_crossings(len(particle_type))
+            self.second_crossing = wp.zeros(len(particle_type), dtype=wp.int32, device=self.device)
         active = self._all_active if replica_active is None else replica_active
         wp.launch(find_first_crossings, (neighbours.index.shape[0], self.vertex_count),
                   inputs=[particle_type, particle_replica, active, x_old, x, neighbours.index, neighbours.count,
                           self.tri_vertices, self.owned_tri_offsets, self.owned_tris, self.vertex_cell,
                           self.cell_extent, self.vertex_offset, self.box],
                   outputs=[self.first_crossing], device=self.device)
+        wp.launch(find_second_crossings, (neighbours.index.shape[0], self.vertex_count),
+                  inputs=[particle_type, particle_replica, x_old, x, v, neighbours.index, neighbours.count,
+                          self.tri_vertices, self.owned_tri_offsets, self.owned_tris, self.vertex_cell,
+                          self.cell_extent, self.vertex_offset, self.box, float(dt), self.first_crossing],
+                  outputs=[self.second_crossing], device=self.device)
         wp.launch(bounce_off_membranes, len(particle_type),
-                  inputs=[particle_type, particle_replica, active, particle_mass, x_old,
-                          neighbours.index, neighbours.count,
-                          float(neighbours.cutoff), self.tri_vertices, self.vertex_tri_offsets, self.vertex_tris,
-                          self.vertex_cell, self.replica_cells, self.vertex_offset, self.cell_centre,
+                  inputs=[particle_type, particle_replica, active, particle_mass, x_old, float(neighbours.cutoff),
+                          self.tri_vertices, self.replica_cells, self.vertex_offset, self.cell_centre,
                           self.cell_extent, self.box, float(dt), self.impulse_quantum],
-                  outputs=[x, v, self.vertex_impulse_fixed, self.counters, self.first_crossing], device=self.device)
+                  outputs=[x, v, self.vertex_impulse_fixed, self.counters, self.first_crossing,
+                           self.second_crossing], device=self.device)
         wp.launch(apply_vertex_impulses, self.vertex_count,
                   inputs=[self.vertex_offset, particle_mass, self.impulse_quantum],
                   outputs=[self.vertex_impulse_fixed, v], device=self.device)
