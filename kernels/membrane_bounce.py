@@ -356,6 +356,27 @@ def crossing_key(s: float, t: int) -> wp.int64:
     return wp.int64(wp.cast(s, wp.int32)) * wp.int64(4294967296) + wp.int64(t)
 
 
+@wp.func
+def side_of(kind: int) -> float:
+    """σ of a fluid particle's type: -1 for FLUID_INNER (inside its cell), +1 outside."""
+    if kind == FLUID_INNER:
+        return -1.0
+    return 1.0
+
+
+@wp.func
+def listed_particle(q: int, m: int, owned_tri_offsets: wp.array(dtype=wp.int32), list_index: wp.array2d(dtype=wp.int32),
+                    list_count: wp.array(dtype=wp.int32), vertex_offset: int) -> int:
+    """The q-th list entry of membrane vertex m, or -1 if m owns no triangle or its list is shorter:
+    the candidate of thread (q, m) of the triangle-side searches."""
+    if owned_tri_offsets[m] == owned_tri_offsets[m + 1]:
+        return -1
+    iv = vertex_offset + m
+    if q >= wp.min(list_count[iv], list_index.shape[0]):
+        return -1
+    return list_index[q, iv]
+
+
 @wp.kernel
 def find_first_crossings(
     particle_type: wp.array(dtype=wp.int32),
@@ -381,14 +402,9 @@ def find_first_crossings(
     that crosses one of them lowers ``first_crossing[j]`` to the key of that crossing (atomic minimum:
     the earliest crossing, then the lowest triangle, whatever the thread order)."""
     q, m = wp.tid()
-    first = owned_tri_offsets[m]
-    end = owned_tri_offsets[m + 1]
-    if first == end:
+    j = listed_particle(q, m, owned_tri_offsets, list_index, list_count, vertex_offset)
+    if j < 0:
         return
-    iv = vertex_offset + m
-    if q >= wp.min(list_count[iv], list_index.shape[0]):
-        return
-    j = list_index[q, iv]
     kind = particle_type[j]
     if not is_fluid(kind):
         return
@@ -401,12 +417,10 @@ def find_first_crossings(
     path = box_displacement(x[j] - xo, box)
     if not near_vertex(xo, m, vertex_offset, x_old, vertex_cell, cell_extent, wp.length(path) + QUERY_MARGIN, box):
         return
-    side = float(1.0)
-    if kind == FLUID_INNER:
-        side = -1.0
-    for a in range(first, end):
+    for a in range(owned_tri_offsets[m], owned_tri_offsets[m + 1]):
         t = owned_tris[a]
-        s, _w, _sigma, _k = crossing_of_triangle(t, xo, path, 0.0, side, tri_vertices, vertex_offset, x_old, x, box)
+        s, _w, _sigma, _k = crossing_of_triangle(t, xo, path, 0.0, side_of(kind), tri_vertices, vertex_offset, x_old,
+                                                 x, box)
         if s >= 0.0:
             wp.atomic_min(first_crossing, j, crossing_key(s, t))
 
@@ -437,29 +451,21 @@ def find_second_crossings(
     s_c → 1, crosses a triangle owned by m; if so ``second_crossing[j]`` = 1 (the bounce then falls
     back to the contact point). The candidate rule is the first leg's, with the reach of both legs."""
     q, m = wp.tid()
-    first = owned_tri_offsets[m]
-    end = owned_tri_offsets[m + 1]
-    if first == end:
+    j = listed_particle(q, m, owned_tri_offsets, list_index, list_count, vertex_offset)
+    if j < 0:
         return
-    iv = vertex_offset + m
-    if q >= wp.min(list_count[iv], list_index.shape[0]):
-        return
-    j = list_index[q, iv]
     key = first_crossing[j]
     if key == NO_CROSSING:
         return
     box = replica_box(box, particle_replica[j])
     xo = x_old[j]
     path = box_displacement(x[j] - xo, box)
-    side = float(1.0)
-    if particle_type[j] == FLUID_INNER:
-        side = -1.0
-    _t, best_s, _w, best_sigma, _k, contact, _v, p, _n = first_leg(key, xo, path, side, v[j], dt, tri_vertices,
-                                                                   vertex_offset, x_old, x, box)
+    _t, best_s, _w, best_sigma, _k, contact, _v, p, _n = first_leg(key, xo, path, side_of(particle_type[j]), v[j], dt,
+                                                                   tri_vertices, vertex_offset, x_old, x, box)
     second = wp.length(path) + QUERY_MARGIN + wp.length(p - contact)
     if not near_vertex(xo, m, vertex_offset, x_old, vertex_cell, cell_extent, second, box):
         return
-    for a in range(first, end):
+    for a in range(owned_tri_offsets[m], owned_tri_offsets[m + 1]):
         s, _w2, _sigma2, _k2 = crossing_of_triangle(owned_tris[a], contact, p - contact, best_s, best_sigma,
                                                     tri_vertices, vertex_offset, x_old, x, box)
         if s >= 0.0:
@@ -493,7 +499,8 @@ def bounce_off_membranes(
     """One thread per particle: a fluid particle whose drift x_old → x [µm] crosses a moving triangle
     (vertices x_old → x at ``vertex_offset + m``; the earliest crossing found by
     :func:`find_first_crossings`, whether its second leg crosses again by
-    :func:`find_second_crossings`, both read and cleared here) is bounced back (module docstring); x, v [µm/τ] updated in place, -m Δv [k_BT τ/µm] added to the triangle's vertices in
+    :func:`find_second_crossings`, both read and cleared here) is bounced back (module docstring);
+    x, v [µm/τ] updated in place, -m Δv [k_BT τ/µm] added to the triangle's vertices in
     ``vertex_impulse_fixed`` [vertex_count, 3] (units of impulse_quantum). counters[0] += bounces,
     counters[1] += fallbacks, counters[2] += particles near a cell whose candidate radius exceeded
     ``list_cutoff`` [µm]."""
@@ -526,16 +533,13 @@ def bounce_off_membranes(
             longest = wp.max(longest, e[2] + 3.0 * e[1])
     if not near:
         return
-    side = float(1.0)
-    if kind == FLUID_INNER:
-        side = -1.0
     reach = path_length + QUERY_MARGIN
     if longest + reach > list_cutoff:
         wp.atomic_add(counters, 2, wp.int64(1))
     if key == NO_CROSSING:
         return
     best_t, best_s, w, best_sigma, best_k, contact, v_new, p, normal = first_leg(
-        key, xo, path, side, v[i], dt, tri_vertices, vertex_offset, x_old, x, box)
+        key, xo, path, side_of(kind), v[i], dt, tri_vertices, vertex_offset, x_old, x, box)
     la = tri_vertices[best_t, 0]
     lb = tri_vertices[best_t, 1]
     lc = tri_vertices[best_t, 2]
