@@ -490,6 +490,14 @@ def fluid_terms(v: wp.vec3, quantum: float) -> wp.vec4l:  # noqa: F811 (an overl
 
 
 @wp.func
+def flush_replica_sums(sums: wp.array2d(dtype=wp.int64), r: int, acc: wp.vec4l, columns: int):
+    """sums[r, :columns] += acc's first ``columns`` (one atomic each), if it counted any particle."""
+    if acc[columns - 1] > wp.int64(0):
+        for k in range(columns):
+            wp.atomic_add(sums, r, k, acc[k])
+
+
+@wp.func
 def add_replica_sums(
     values: wp.array(dtype=Any),
     particle_type: wp.array(dtype=wp.int32),
@@ -520,25 +528,20 @@ def add_replica_sums(
     hi = wp.tile_extract(wp.tile_max(wp.tile(hi)), 0)
     if lo == hi:
         total = wp.tile_extract(wp.tile_sum(wp.tile(acc, preserve_type=True)), 0)
-        if lane == 0 and total[columns - 1] > wp.int64(0):
-            for k in range(columns):
-                wp.atomic_add(sums, lo, k, total[k])
+        if lane == 0:
+            flush_replica_sums(sums, lo, total, columns)
     elif due:
         r = int(-1)
         acc = wp.vec4l()
         for i in range(start + lane, end, lanes):
             ri = particle_replica[i]
             if ri != r:
-                if acc[columns - 1] > wp.int64(0):
-                    for k in range(columns):
-                        wp.atomic_add(sums, r, k, acc[k])
+                flush_replica_sums(sums, r, acc, columns)
                 r = ri
                 acc = wp.vec4l()
             if is_fluid(particle_type[i]) and replica_active[ri] != 0:
                 acc = acc + fluid_terms(values[i], quantum)
-        if acc[columns - 1] > wp.int64(0):
-            for k in range(columns):
-                wp.atomic_add(sums, r, k, acc[k])
+        flush_replica_sums(sums, r, acc, columns)
 
 
 @wp.kernel
