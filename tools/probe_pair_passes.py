@@ -30,7 +30,6 @@ def main(argv=None) -> int:
     wp.config.quiet = True
     from warpdld.builder import build
     from warpdld.kernels.sdpd_forces import membrane_pair_forces, sdpd_kernels, sum_membrane_pair_forces
-    from warpdld.kernels.sdpd_smoothing import KERNEL_KINDS
     from warpdld.scene import load_scene
     from warpdld.simulation import Simulation
 
@@ -43,32 +42,23 @@ def main(argv=None) -> int:
                      cells=meta["cells"])
     for _ in range(args.warmup):
         sim.step()
-    m, s, p, nb = sim.model, sim.state, sim.params, sim.neighbours
+    m, nb = sim.model, sim.neighbours
     n, first = m.particle_count, sim.membrane_first
-    wall_pressure = sim.walls.wall_pressure_term if sim.walls is not None else sim._no_wall_pressure
     density_out = (wp.zeros(n, dtype=float, device=args.device), wp.zeros(n, dtype=wp.vec2, device=args.device))
     force_out = (wp.zeros(n, dtype=wp.vec3, device=args.device), wp.zeros(n, dtype=wp.vec3, device=args.device))
 
     def density(kernel, dim, membrane_first):
-        wp.launch(kernel, dim, inputs=[s.particle_x, m.particle_type, m.particle_replica, m.replica_active,
-                                       wall_pressure, m.box, membrane_first, KERNEL_KINDS[p.kernel], p.cutoff,
-                                       sim.replica_density_ref, p.p0, p.alpha, p.b, nb.index, nb.count],
-                  outputs=list(density_out), device=args.device)
+        wp.launch(kernel, dim, inputs=sim._density_inputs(membrane_first), outputs=list(density_out),
+                  device=args.device)
 
     def force(kernel, dim, membrane_first):
-        wp.launch(kernel, dim, inputs=[s.particle_x, s.particle_v, s.particle_omega, m.particle_id, m.particle_type,
-                                       m.particle_replica, sim.replica_seed, m.replica_active, sim.replica_contrast,
-                                       sim.pressure_terms, m.box, sim.coefficients, membrane_first, sim._coupling,
-                                       s.step_counter, nb.index, nb.count],
-                  outputs=list(force_out), device=args.device)
+        wp.launch(kernel, dim, inputs=sim._force_inputs(membrane_first), outputs=list(force_out), device=args.device)
 
     pairs = wp.zeros((nb.index.shape[0], n - first), dtype=wp.vec3, device=args.device)
 
     def vertex_pairs():
-        wp.launch(membrane_pair_forces, pairs.shape,
-                  inputs=[s.particle_x, s.particle_v, m.particle_id, m.particle_type, m.particle_replica,
-                          sim.replica_seed, m.replica_active, sim.replica_contrast, sim.pressure_terms, m.box, first,
-                          sim._coupling, s.step_counter, nb.index, nb.count], outputs=[pairs], device=args.device)
+        wp.launch(membrane_pair_forces, pairs.shape, inputs=sim._membrane_pair_inputs(), outputs=[pairs],
+                  device=args.device)
 
     def vertex_sums():
         wp.launch(sum_membrane_pair_forces, pairs.shape[1],

@@ -223,31 +223,42 @@ class Simulation:
             self.cells.initial_forces(self)
 
     def _compute_forces(self):
-        m, s, p = self.model, self.state, self.params
-        nb = self.neighbours
-        n = m.particle_count
-        wall_pressure = self.walls.wall_pressure_term if self.walls is not None else self._no_wall_pressure
-        wp.launch(self._density_kernel, n,
-                  inputs=[s.particle_x, m.particle_type, m.particle_replica, m.replica_active, wall_pressure, m.box,
-                          self.membrane_first, KERNEL_KINDS[p.kernel], p.cutoff,
-                          self.replica_density_ref, p.p0, p.alpha, p.b, nb.index, nb.count],
+        n, first = self.model.particle_count, self.membrane_first
+        s = self.state
+        wp.launch(self._density_kernel, n, inputs=self._density_inputs(first),
                   outputs=[s.particle_density, self.pressure_terms], device=self.device)
-        wp.launch(self._force_kernel, n,
-                  inputs=[s.particle_x, s.particle_v, s.particle_omega, m.particle_id, m.particle_type,
-                          m.particle_replica, self.replica_seed, m.replica_active, self.replica_contrast,
-                          self.pressure_terms, m.box, self.coefficients, self.membrane_first, self._coupling,
-                          s.step_counter, nb.index, nb.count],
-                  outputs=[s.particle_f, s.particle_torque], device=self.device)
+        wp.launch(self._force_kernel, n, inputs=self._force_inputs(first), outputs=[s.particle_f, s.particle_torque],
+                  device=self.device)
         if self._membrane_pairs is not None:
             pairs = self._membrane_pairs
-            wp.launch(membrane_pair_forces, pairs.shape,
-                      inputs=[s.particle_x, s.particle_v, m.particle_id, m.particle_type, m.particle_replica,
-                              self.replica_seed, m.replica_active, self.replica_contrast, self.pressure_terms, m.box,
-                              self.membrane_first, self._coupling, s.step_counter, nb.index, nb.count],
+            wp.launch(membrane_pair_forces, pairs.shape, inputs=self._membrane_pair_inputs(),
                       outputs=[pairs], device=self.device)
             wp.launch(sum_membrane_pair_forces, pairs.shape[1],
-                      inputs=[m.particle_replica, m.replica_active, self.membrane_first, nb.count, pairs],
-                      outputs=[s.particle_f, s.particle_torque], device=self.device)
+                      inputs=[self.model.particle_replica, self.model.replica_active, first, self.neighbours.count,
+                              pairs], outputs=[s.particle_f, s.particle_torque], device=self.device)
+
+    def _density_inputs(self, membrane_first: int) -> list:
+        """Launch inputs of the density pass (``kernels/sdpd_density.py``) with ``membrane_first``
+        (the scene's, or the particle count to treat none as a vertex; ``tools/probe_pair_passes.py``)."""
+        m, s, p, nb = self.model, self.state, self.params, self.neighbours
+        wall_pressure = self.walls.wall_pressure_term if self.walls is not None else self._no_wall_pressure
+        return [s.particle_x, m.particle_type, m.particle_replica, m.replica_active, wall_pressure, m.box,
+                membrane_first, KERNEL_KINDS[p.kernel], p.cutoff, self.replica_density_ref, p.p0, p.alpha, p.b,
+                nb.index, nb.count]
+
+    def _force_inputs(self, membrane_first: int) -> list:
+        """Launch inputs of the force pass (``kernels/sdpd_forces.py``), as ``_density_inputs``."""
+        m, s, nb = self.model, self.state, self.neighbours
+        return [s.particle_x, s.particle_v, s.particle_omega, m.particle_id, m.particle_type, m.particle_replica,
+                self.replica_seed, m.replica_active, self.replica_contrast, self.pressure_terms, m.box,
+                self.coefficients, membrane_first, self._coupling, s.step_counter, nb.index, nb.count]
+
+    def _membrane_pair_inputs(self) -> list:
+        """Launch inputs of ``membrane_pair_forces``: the force pass's arrays less spin and SDPD coefficients."""
+        m, s, nb = self.model, self.state, self.neighbours
+        return [s.particle_x, s.particle_v, m.particle_id, m.particle_type, m.particle_replica, self.replica_seed,
+                m.replica_active, self.replica_contrast, self.pressure_terms, m.box, self.membrane_first,
+                self._coupling, s.step_counter, nb.index, nb.count]
 
     def _rebuild(self):
         """Reorder (optionally) and rebuild the list: kernels only, so it runs in conditional nodes."""
