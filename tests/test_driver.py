@@ -138,6 +138,21 @@ def test_refuses_reynolds_above_limit_and_leaves_nothing(scene, tmp_path, capsys
     assert _run(scene, out, "-o", "flow.body_force_pN=1.0", "-o", "run.force=true", "-o", "run.steps=20") == 0
 
 
+@pytest.mark.parametrize("key, value", [("Re", 0.45), ("Ma", 0.02)])
+def test_refuses_realised_flow_above_limit_and_leaves_nothing(scene, tmp_path, capsys, monkeypatch, key, value):
+    """The guard on the numbers the run starts with (for a cell run, the pre-run's measured flow): Re
+    or Ma at the limit or above ends in one line naming run.force, exit 2, and no output directory."""
+    import warpdld.driver as driver
+
+    derived = driver.derived_numbers
+    monkeypatch.setattr(driver, "derived_numbers", lambda *a, **k: {**derived(*a, **k), key: value})
+    out = tmp_path / "realised"
+    assert _run(scene, out) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "run.force" in err[0] and f"{key} = {value:g}" in err[0]
+    assert not out.exists()
+
+
 def test_signal_checkpoints_and_resume_finishes(scene, tmp_path):
     out = tmp_path / "sig"
     env = dict(os.environ, PYTHONUNBUFFERED="1")
