@@ -8,10 +8,10 @@ the discretisation of (kappa/2) closed-integral (C1 + C2 - C0)^2 dA = 2 kappa cl
 signed angle between the outward normals of the two triangles at edge ij, positive where the surface
 is convex, so a sphere of radius R has H = M_i/A_i = +1/R and E_b = 8 pi kappa (1 - C0 R/2)^2.
 
-One pass, each thread writing only its own entry (``bending_vertex_force``, called by the fused
-pass of ``membrane_forces``): E_b depends on x_v through M_i and A_i of v and its ring neighbours
-only, so the thread of v evaluates ``vertex_curvature_terms`` (M_i, A_i -> dE/dM_i, dE/dA_i, E_i,
-the dihedrals recomputed in place) for v and each neighbour u, once each, and gathers
+Two passes, each thread writing only its own entry: ``eval_vertex_curvature`` stores
+(dE/dM_i, dE/dA_i) of every vertex (``vertex_curvature_terms``: M_i, A_i -> dE/dM_i, dE/dA_i, E_i), then
+``bending_vertex_force`` (called by the fused pass of ``membrane_forces``) reads them for v and its
+ring neighbours u (E_b depends on x_v through M_i and A_i of those only) and gathers
 
   -dE/dx_v = -sum_{edges vu} [ (dE/dM_v + dE/dM_u)/4 d(l theta)_vu/dx_v
                                + sum_{T = (v, u, w) at edge vu} ( dE/dM_u l_uw/4 d theta_uw/dx_v
@@ -19,6 +19,8 @@ the dihedrals recomputed in place) for v and each neighbour u, once each, and ga
              - sum_{T at v} dE/dA_v/3 dA_T/dx_v
 
 (each triangle T at v is met from both of its edges at v, once for each of its other corners).
+Storing the factors instead of recomputing them for each of v's ~6 neighbours in v's thread (as
+before) cuts the pass's dihedrals ~7×; the values are the same bits (the same function computes them).
 Dihedral gradient (Bridson et al. 2003 form): for edge i -> j with wings k (triangle i,j,k) and
 l (triangle j,i,l), unnormalised normals n1, n2 and e = x_j - x_i:
   d theta/d x_k = -|e| n1/|n1|^2,  d theta/d x_l = -|e| n2/|n2|^2,
@@ -103,6 +105,33 @@ def vertex_curvature_terms(
             two * kappa * excess * excess / area)
 
 
+@wp.kernel
+def eval_vertex_curvature(
+    particle_x: wp.array(dtype=Any),
+    vertex_offset: int,
+    edge_vertices: wp.array2d(dtype=wp.int32),
+    edge_wings: wp.array2d(dtype=wp.int32),
+    tri_vertices: wp.array2d(dtype=wp.int32),
+    vertex_edge_offsets: wp.array(dtype=wp.int32),
+    vertex_edges: wp.array(dtype=wp.int32),
+    vertex_tri_offsets: wp.array(dtype=wp.int32),
+    vertex_tris: wp.array(dtype=wp.int32),
+    vertex_cell: wp.array(dtype=wp.int32),
+    cell_moduli: wp.array2d(dtype=Any),
+    # outputs
+    vertex_curvature: wp.array2d(dtype=Any),
+):
+    """vertex_curvature[v] = (dE/dM_v [energy/length], dE/dA_v [energy/length²]) of membrane vertex v
+    = tid at particle_x[vertex_offset + v], the first pass of the bending force."""
+    v = wp.tid()
+    c = vertex_cell[v]
+    dm, da, _e = vertex_curvature_terms(particle_x, vertex_offset, v, edge_vertices, edge_wings, tri_vertices,
+                                        vertex_edge_offsets, vertex_edges, vertex_tri_offsets, vertex_tris,
+                                        cell_moduli[c, KAPPA], cell_moduli[c, H0])
+    vertex_curvature[v, 0] = dm
+    vertex_curvature[v, 1] = da
+
+
 @wp.func
 def corner_area_gradient(xv: Any, xq: Any, xr: Any):
     """(dA_T/dx_v, unnormalised outward normal) of triangle T = (v, q, r), counter-clockwise."""
@@ -122,17 +151,16 @@ def bending_vertex_force(
     vertex_edges: wp.array(dtype=wp.int32),
     vertex_tri_offsets: wp.array(dtype=wp.int32),
     vertex_tris: wp.array(dtype=wp.int32),
-    kappa: Any,
-    h0: Any,
+    vertex_curvature: wp.array2d(dtype=Any),
 ):
-    """-dE_b/dx_v [energy/length] on membrane vertex v (module docstring)."""
+    """-dE_b/dx_v [energy/length] on membrane vertex v (module docstring); ``vertex_curvature``:
+    ``eval_vertex_curvature``'s output at the same positions."""
     xv = x[x_offset + v]
-    quarter = type(kappa)(0.25)
-    third = type(kappa)(1.0) / type(kappa)(3.0)
-    dm_v, da_v, _e = vertex_curvature_terms(x, x_offset, v, edge_vertices, edge_wings, tri_vertices,
-                                            vertex_edge_offsets, vertex_edges, vertex_tri_offsets, vertex_tris,
-                                            kappa, h0)
-    grad = xv * type(kappa)(0.0)
+    quarter = type(xv[0])(0.25)
+    third = type(xv[0])(1.0) / type(xv[0])(3.0)
+    dm_v = vertex_curvature[v, 0]
+    da_v = vertex_curvature[v, 1]
+    grad = xv * type(xv[0])(0.0)
     for k in range(vertex_edge_offsets[v], vertex_edge_offsets[v + 1]):
         e = vertex_edges[k]
         i = edge_vertices[e, 0]
@@ -150,9 +178,8 @@ def bending_vertex_force(
             u = i
             direction = -direction
         xu = x[x_offset + u]
-        dm_u, da_u, _eu = vertex_curvature_terms(x, x_offset, u, edge_vertices, edge_wings, tri_vertices,
-                                                 vertex_edge_offsets, vertex_edges, vertex_tri_offsets, vertex_tris,
-                                                 kappa, h0)
+        dm_u = vertex_curvature[u, 0]
+        da_u = vertex_curvature[u, 1]
         # d(l theta)/dx_v of edge vu: theta dl/dx_v + l dtheta/dx_v
         grad = grad + quarter * (dm_v + dm_u) * (dihedral_angle(xi, xj, xk, xl) * direction
                                                  + wp.length(xj - xi) * dihedral_end_gradient(xi, xj, xk, xl, at_j))

@@ -4,7 +4,8 @@ constraints, membrane viscosity (``membrane_wlc``, ``membrane_bending``, ``membr
 
 One thread per membrane vertex gathers its own bonds and triangles (no atomics, deterministic); the
 moduli are read per cell through ``vertex_cell`` (``membrane_moduli``), the cell's area and volume from
-the per-cell pass (``membrane_cells.measure_cells``), which must have run at the same positions.
+the per-cell pass (``membrane_cells.measure_cells``), and each vertex's bending factors from
+``membrane_bending.eval_vertex_curvature``: both must have run at the same positions.
 ``terms`` is a bit mask of TERM_*.
 
 r-RESPA inner steps (``membrane_kick_drift``): the conservative membrane force at x_in, then
@@ -17,7 +18,7 @@ import warp as wp
 
 from .membrane_area_volume import area_volume_vertex_force
 from .membrane_bending import bending_vertex_force
-from .membrane_moduli import GAMMA_C, GAMMA_T, H0, KA, KAPPA, KD, KS, KV, POW_M, X0
+from .membrane_moduli import GAMMA_C, GAMMA_T, KA, KD, KS, KV, POW_M, X0
 from .membrane_viscosity import viscous_vertex_force
 from .membrane_wlc import wlc_vertex_force
 
@@ -49,8 +50,10 @@ def conservative_vertex_force(
     cell_volume: wp.array(dtype=Any),
     cell_area0: wp.array(dtype=Any),
     cell_volume0: wp.array(dtype=Any),
+    vertex_curvature: wp.array2d(dtype=Any),
 ):
-    """Sum of the conservative terms in ``terms`` on membrane vertex v [k_BT/µm]."""
+    """Sum of the conservative terms in ``terms`` on membrane vertex v [k_BT/µm]; ``vertex_curvature``
+    (the bending's first pass, ``membrane_bending.eval_vertex_curvature``) must be of the same x."""
     c = vertex_cell[v]
     force = x[x_offset + v] * type(cell_area0[c])(0.0)
     if (terms & TERM_WLC) != 0:
@@ -59,7 +62,7 @@ def conservative_vertex_force(
     if (terms & TERM_BENDING) != 0:
         force = force + bending_vertex_force(x, x_offset, v, edge_vertices, edge_wings, tri_vertices,
                                              vertex_edge_offsets, vertex_edges, vertex_tri_offsets, vertex_tris,
-                                             cell_moduli[c, KAPPA], cell_moduli[c, H0])
+                                             vertex_curvature)
     if (terms & TERM_AREA_VOLUME) != 0:
         force = force + area_volume_vertex_force(x, x_offset, v, tri_vertices, tri_area0, vertex_tri_offsets,
                                                  vertex_tris, cell_area[c], cell_area0[c], cell_volume[c],
@@ -89,6 +92,7 @@ def eval_membrane_forces(
     cell_volume: wp.array(dtype=Any),
     cell_area0: wp.array(dtype=Any),
     cell_volume0: wp.array(dtype=Any),
+    vertex_curvature: wp.array2d(dtype=Any),
     conservative_scale: Any,
     noise_scale: Any,
     cell_noise: wp.array2d(dtype=wp.int32),
@@ -103,7 +107,7 @@ def eval_membrane_forces(
     force = conservative_scale * conservative_vertex_force(
         particle_x, vertex_offset, v, terms, edge_vertices, edge_wings, edge_length0, tri_vertices, tri_area0,
         vertex_edge_offsets, vertex_edges, vertex_tri_offsets, vertex_tris, vertex_cell, cell_moduli, cell_area,
-        cell_volume, cell_area0, cell_volume0)
+        cell_volume, cell_area0, cell_volume0, vertex_curvature)
     if (terms & TERM_VISCOSITY) != 0:
         c = vertex_cell[v]
         force = force + viscous_vertex_force(particle_x, particle_v, vertex_offset, v, edge_vertices,
@@ -136,6 +140,7 @@ def membrane_kick_drift(
     cell_volume: wp.array(dtype=float),
     cell_area0: wp.array(dtype=float),
     cell_volume0: wp.array(dtype=float),
+    vertex_curvature: wp.array2d(dtype=float),
     h: float,
     # outputs
     particle_v: wp.array(dtype=wp.vec3),
@@ -143,7 +148,8 @@ def membrane_kick_drift(
     out_offset: int,
 ):
     """One inner r-RESPA step of membrane vertex tid: v += h F(x_in)/m, x_out = x_in + h v (vertex m
-    at x_in[in_offset + m], x_out[out_offset + m], particle arrays at vertex_offset + m)."""
+    at x_in[in_offset + m], x_out[out_offset + m], particle arrays at vertex_offset + m); cell_area,
+    cell_volume and vertex_curvature of x_in."""
     m = wp.tid()
     i = vertex_offset + m
     if replica_active[particle_replica[i]] == 0:  # a frozen replica's cell stays where it is
@@ -151,7 +157,7 @@ def membrane_kick_drift(
     force = conservative_vertex_force(x_in, in_offset, m, CONSERVATIVE_TERMS, edge_vertices, edge_wings, edge_length0,
                                       tri_vertices, tri_area0, vertex_edge_offsets, vertex_edges, vertex_tri_offsets,
                                       vertex_tris, vertex_cell, cell_moduli, cell_area, cell_volume, cell_area0,
-                                      cell_volume0)
+                                      cell_volume0, vertex_curvature)
     vi = particle_v[i] + (h / particle_mass[i]) * force
     particle_v[i] = vi
     x_out[out_offset + m] = x_in[in_offset + m] + h * vi

@@ -202,7 +202,7 @@ class CellsInFluid:
     def substep(self, sim):
         """r-RESPA inner loop of the vertices (module docstring): called right after the first half
         kick and drift; their drift x += dt v is replaced by ``substeps`` inner steps of h = dt/n
-        from x_old. Launches: 1 + 2 (n − 1); nothing at n = 1."""
+        from x_old. Launches: 1 + 3 (n − 1); nothing at n = 1."""
         if self.substeps == 1:
             return
         from .kernels.membrane_forces import membrane_first_drift, membrane_kick_drift
@@ -216,6 +216,7 @@ class CellsInFluid:
         for _ in range(n - 1):
             x_in, in_off = buffers[cur]
             mem.compute_area_volume(x_in, in_off)
+            mem.compute_curvature(x_in, in_off)
             wp.launch(membrane_kick_drift, mem.vertex_count,
                       inputs=[x_in, in_off, off, m.particle_mass, m.particle_replica, m.replica_active,
                               *mem._topology(), h],

@@ -277,6 +277,8 @@ class MembraneModel:
         self.edge_energy, self.vertex_energy, self.tri_energy = (
             zeros(self.edge_count), zeros(self.vertex_count), zeros(self.tri_count))
         self.cell_area, self.cell_volume = zeros(cell_count), zeros(cell_count)
+        # each vertex's bending factors (dE/dM, dE/dA), the bending force's first pass
+        self.vertex_curvature = zeros((self.vertex_count, 2))
         self.cell_energy_area, self.cell_energy_volume = zeros(cell_count), zeros(cell_count)
         # the per-cell pass's other outputs (used by the bounce, not here) and its box: open
         self._open_box = make_box((1.0, 1.0, 1.0), (False, False, False))
@@ -340,7 +342,18 @@ class MembraneModel:
         return [self.edge_vertices, self.edge_wings, self.edge_length0, self.tri_vertices, self.tri_area0,
                 self.vertex_edge_offsets, self.vertex_edges, self.vertex_tri_offsets, self.vertex_tris,
                 self.vertex_cell, self.cell_moduli, self.cell_area, self.cell_volume, self.cell_area0,
-                self.cell_volume0]
+                self.cell_volume0, self.vertex_curvature]
+
+    def compute_curvature(self, particle_x: wp.array, x_offset: int | None = None):
+        """Every vertex's bending factors (dE/dM, dE/dA) into ``vertex_curvature``, the first pass of the
+        bending force (``kernels/membrane_bending.py``); vertex m at particle_x[x_offset + m]."""
+        from .kernels.membrane_bending import eval_vertex_curvature
+        off = self.vertex_offset if x_offset is None else int(x_offset)
+        wp.launch(eval_vertex_curvature, self.vertex_count, device=self.device,
+                  inputs=[particle_x, off, self.edge_vertices, self.edge_wings, self.tri_vertices,
+                          self.vertex_edge_offsets, self.vertex_edges, self.vertex_tri_offsets, self.vertex_tris,
+                          self.vertex_cell, self.cell_moduli],
+                  outputs=[self.vertex_curvature])
 
     def eval_forces(self, particle_x: wp.array, particle_f: wp.array, terms=("wlc", "bending", "area_volume"),
                     measured: bool = False, scale: float = 1.0, viscous=None):
@@ -358,6 +371,8 @@ class MembraneModel:
             mask |= int(bits[term])
         if mask & int(TERM_AREA_VOLUME) and not measured:
             self.compute_area_volume(particle_x)
+        if mask & int(TERM_BENDING):
+            self.compute_curvature(particle_x)
         particle_v, noise, seed, step = particle_x, 0.0, 0, self._no_step
         if viscous is not None:
             particle_v, dt, seed, step, thermal = viscous
