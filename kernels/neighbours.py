@@ -232,12 +232,16 @@ def build_verlet_list(
     members: wp.array(dtype=wp.int32),
     capacity: int,
     replica_flag: wp.array(dtype=wp.int32),
+    membrane_first: int,
     # outputs
     index: wp.array2d(dtype=wp.int32),
     count: wp.array(dtype=wp.int32),
     max_count: wp.array(dtype=wp.int32),
+    membrane_entries: wp.array(dtype=wp.int32),
 ):
-    """All j of the same replica with |x_i - image(x_j)| < radius, for every moving particle i.
+    """All j of the same replica with |x_i - image(x_j)| < radius, for every moving particle i;
+    ``membrane_entries[i]``: how many of them are membrane vertices (j >= membrane_first), so that
+    the fluid–membrane coupling visits only the rows that have some (``sdpd_forces.fluid_membrane_forces``).
 
     Each replica has its own grid of cells (``CellList``), so replicas never meet. The query point's
     periodic images that reach the box are enumerated explicitly; for each, the cells overlapping the
@@ -251,11 +255,13 @@ def build_verlet_list(
         return
     if particle_type[i] == WALL:
         count[i] = 0
+        membrane_entries[i] = 0
         return
     xi = x[i]
     box = replica_box(box, rep)
     r2 = radius * radius
     c = int(0)
+    cm = int(0)
     ax = image_range(xi[0], radius, box.lengths[0], box.periodic[0])
     for a in range(ax[0], ax[1] + 1):
         qx = xi[0] - float(a) * box.lengths[0]
@@ -284,10 +290,13 @@ def build_verlet_list(
                                 if wp.length_sq(q - x[j]) < r2:
                                     if c < capacity:
                                         index[c, i] = j
+                                        if j >= membrane_first:
+                                            cm += 1
                                     c += 1
     # an overflowing list keeps its first `capacity` entries (readers never leave the array) and the
     # overflow is sticky in max_count
     count[i] = wp.min(c, capacity)
+    membrane_entries[i] = cm
     wp.atomic_max(max_count, 0, c)
 
 
@@ -473,7 +482,9 @@ class VerletList:
     """
 
     def __init__(self, particle_count: int, box: Box, cutoff: float, skin: float, device,
-                 capacity: int = 0, replica_count: int = 1):
+                 capacity: int = 0, replica_count: int = 1, membrane_first: int | None = None):
+        """``membrane_first``: the first membrane vertex (the particle tail from there on; None: no
+        membrane), counted per row in ``membrane_entries``."""
         self.device = wp.get_device(device)
         self.box, self.cutoff, self.skin = box, float(cutoff), float(skin)
         self.radius = self.cutoff + self.skin
@@ -489,6 +500,8 @@ class VerletList:
         self._alloc(capacity)
         dev = self.device
         self.count = wp.zeros(self.n, dtype=wp.int32, device=dev)
+        self.membrane_first = self.n if membrane_first is None else int(membrane_first)
+        self.membrane_entries = wp.zeros(self.n, dtype=wp.int32, device=dev)
         self.max_count = wp.zeros(1, dtype=wp.int32, device=dev)
         self.x_ref = wp.zeros(self.n, dtype=wp.vec3, device=dev)
         self.rebuild_flag = wp.zeros(1, dtype=wp.int32, device=dev)
@@ -517,8 +530,8 @@ class VerletList:
         wp.launch(build_verlet_list, self.n,
                   inputs=[x, particle_type, replica, self.box, self.radius, self.cells.cell_size,
                           self.cells.dims, self.cells.cell_start, self.cells.members, self.capacity,
-                          self.replica_flag],
-                  outputs=[self.index, self.count, self.max_count], device=self.device)
+                          self.replica_flag, self.membrane_first],
+                  outputs=[self.index, self.count, self.max_count, self.membrane_entries], device=self.device)
         wp.launch(finish_build, self.n, inputs=[x, replica, self.replica_flag], outputs=[self.x_ref],
                   device=self.device)
         wp.launch(clear_flags, self.replica_count, inputs=[self.replica_flag],

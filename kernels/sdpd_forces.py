@@ -22,17 +22,20 @@ r (``contrast_row``; a pair never crosses replicas, so i's replica decides), rea
 density pass marks inner particles by a negative 1/d in their pressure terms, so the force pass tells
 them apart from the one 8-byte load it makes anyway.
 
-Thread i writes only f[i] and torque[i] (pairs are stored from both sides; no atomics); a membrane
-vertex's f comes from ``membrane_pair_forces`` (one thread per entry of its list, each pair's force
-into a scratch column) and ``sum_membrane_pair_forces`` (the column summed in list order), which
-``Simulation`` launches after the force pass.
+Thread i writes only f[i] and torque[i] (pairs are stored from both sides; no atomics); after the
+force pass ``Simulation`` launches the fluid–membrane coupling: ``fluid_membrane_forces`` adds the
+fluid side to f[i] (rows with membrane entries only), and a membrane vertex's f comes from
+``membrane_pair_forces`` (one thread per entry of its list, each pair's force into a scratch column)
+and ``sum_membrane_pair_forces`` (the column summed in list order).
 Walls (v = 0, ω = 0, d = d0) enter as ordinary neighbours; they get no list, so their f is 0.
 Membrane vertices are the particles from ``membrane_first`` on (a contiguous tail the cell reordering
-leaves in place, so one index compare, no type load, tells them apart): fluid–membrane pairs get the
-dissipative coupling of ``membrane_coupling`` instead of SDPD, membrane–membrane and membrane–wall
-pairs nothing here (the membrane's own forces are the ``membrane_*`` terms).
+leaves in place, so one index compare, no type load, tells them apart): the force pass skips them,
+fluid–membrane pairs get the dissipative coupling of ``membrane_coupling`` instead of SDPD from
+``fluid_membrane_forces`` (the fluid side, added to f after the pass) and ``membrane_pair_forces``
+(the vertex side); membrane–membrane and membrane–wall pairs get nothing here (the membrane's own
+forces are the ``membrane_*`` terms).
 
-Specialisation (``sdpd_kernels``): the membrane branches (vertex threads, fluid–membrane pairs) and the
+Specialisation (``sdpd_kernels``): the membrane branches (vertex threads, skipped vertex entries) and the
 contrast branch (inner–inner pair scale) are compiled in or out by ``wp.static`` flags of a kernel
 factory; ``eval_sdpd_forces`` is the generic kernel (both in). A kernel without them computes the same
 bits as the generic one for a scene without cells (tested): every removed branch is one that such a scene
@@ -101,8 +104,7 @@ def _pair_sum(has_membrane: bool, has_contrast: bool, split_friction: bool):
     @wp.func
     def pair_sum(i: int, x: wp.array(dtype=wp.vec3), v: wp.array(dtype=wp.vec3), omega: wp.array(dtype=wp.vec3),
                  particle_id: wp.array(dtype=wp.int32), pressure_terms: wp.array(dtype=wp.vec2), box: Box,
-                 coeff: SDPDCoefficients, contrast: wp.vec4, membrane_first: int, coupling: CouplingCoefficients,
-                 key: wp.uint32, index: wp.array2d(dtype=wp.int32), count: wp.array(dtype=wp.int32)):
+                 coeff: SDPDCoefficients, contrast: wp.vec4, membrane_first: int, key: wp.uint32, index: wp.array2d(dtype=wp.int32), count: wp.array(dtype=wp.int32)):
         xi = x[i]
         vi = v[i]
         id_i = particle_id[i]
@@ -118,8 +120,7 @@ def _pair_sum(has_membrane: bool, has_contrast: bool, split_friction: bool):
             j = index[k, i]
             rij = box_displacement(xi - x[j], box)
             if wp.static(has_membrane):
-                if j >= membrane_first:
-                    fi += fluid_membrane_force(key, id_i, particle_id[j], rij, vi - v[j], inner_i, contrast, coupling)
+                if j >= membrane_first:  # the coupling: fluid_membrane_forces
                     continue
             r2 = wp.length_sq(rij)
             if r2 >= h2:
@@ -149,6 +150,55 @@ def _pair_sum(has_membrane: bool, has_contrast: bool, split_friction: bool):
         return fi, fr, ti
 
     return pair_sum
+
+
+@wp.kernel
+def fluid_membrane_forces(
+    x: wp.array(dtype=wp.vec3),
+    v: wp.array(dtype=wp.vec3),
+    particle_id: wp.array(dtype=wp.int32),
+    particle_type: wp.array(dtype=wp.int32),
+    particle_replica: wp.array(dtype=wp.int32),
+    replica_seed: wp.array(dtype=wp.uint32),
+    replica_active: wp.array(dtype=wp.int32),
+    replica_contrast: wp.array(dtype=wp.vec4),
+    pressure_terms: wp.array(dtype=wp.vec2),
+    box: Box,
+    membrane_first: int,
+    coupling: CouplingCoefficients,
+    step_counter: wp.array(dtype=wp.int32),
+    index: wp.array2d(dtype=wp.int32),
+    count: wp.array(dtype=wp.int32),
+    membrane_entries: wp.array(dtype=wp.int32),
+    # outputs
+    f: wp.array(dtype=wp.vec3),
+):
+    """f[i] += the coupling forces [k_BT/µm] on fluid particle i (thread i < membrane_first) from the
+    membrane vertices in its list, in list order, after the force pass (which skips those entries).
+    Only rows with ``membrane_entries`` > 0 loop: a few thousand particles near the membranes, so the
+    force pass keeps the register count and occupancy of a scene without cells (session 25's probe:
+    the coupling branch inside its pair loop cost a third of the pass). The vertex side of each pair
+    is ``membrane_pair_forces``: the same pair-symmetric numbers, F_vertex = −F_fluid."""
+    i = wp.tid()
+    if membrane_entries[i] == 0:
+        return
+    rep = particle_replica[i]
+    if replica_active[rep] == 0 or not is_fluid(particle_type[i]):
+        return
+    key = step_key(replica_seed[rep], step_counter[0])
+    box_r = replica_box(box, rep)
+    xi = x[i]
+    vi = v[i]
+    id_i = particle_id[i]
+    inner_i = pressure_terms[i][1] < 0.0
+    contrast = replica_contrast[rep]
+    fi = wp.vec3()
+    for k in range(count[i]):
+        j = index[k, i]
+        if j >= membrane_first:
+            fi += fluid_membrane_force(key, id_i, particle_id[j], box_displacement(xi - x[j], box_r), vi - v[j],
+                                       inner_i, contrast, coupling)
+    f[i] = f[i] + fi
 
 
 @wp.kernel
@@ -218,8 +268,8 @@ def sum_membrane_pair_forces(
 
 @functools.lru_cache(maxsize=None)
 def force_kernel(has_membrane: bool = True, has_contrast: bool = True, split_friction: bool = False):
-    """The force pass, specialised: ``has_membrane`` False compiles out membrane vertices and
-    fluid–membrane pairs (the scene has no cell: membrane_first = particle count), ``has_contrast`` False
+    """The force pass, specialised: ``has_membrane`` False compiles out the skip of membrane vertices
+    as threads and as list entries (the scene has no cell: membrane_first = particle count), ``has_contrast`` False
     the inner–inner friction scale (no FLUID_INNER particle). ``split_friction``: the kernel takes two
     more outputs, ``f_fric`` [k_BT/µm] and ``torque_fric`` [k_BT], the friction + noise part (f then
     holds the conservative and coupling forces, torque 0)."""
@@ -241,7 +291,6 @@ def force_kernel(has_membrane: bool = True, has_contrast: bool = True, split_fri
             box: Box,
             coeff: SDPDCoefficients,
             membrane_first: int,
-            coupling: CouplingCoefficients,
             step_counter: wp.array(dtype=wp.int32),
             index: wp.array2d(dtype=wp.int32),
             count: wp.array(dtype=wp.int32),
@@ -264,7 +313,7 @@ def force_kernel(has_membrane: bool = True, has_contrast: bool = True, split_fri
                     return
             torque[i] = wp.vec3()
             fi, fr, ti = pair_sum(i, x, v, omega, particle_id, pressure_terms, box, coeff, replica_contrast[rep],
-                                  membrane_first, coupling, key, index, count)
+                                  membrane_first, key, index, count)
             f[i] = fi
             f_fric[i] = fr
             torque_fric[i] = (-0.5 * coeff.spin_coupling) * ti
@@ -286,7 +335,6 @@ def force_kernel(has_membrane: bool = True, has_contrast: bool = True, split_fri
         box: Box,
         coeff: SDPDCoefficients,
         membrane_first: int,
-        coupling: CouplingCoefficients,
         step_counter: wp.array(dtype=wp.int32),
         index: wp.array2d(dtype=wp.int32),
         count: wp.array(dtype=wp.int32),
@@ -310,7 +358,7 @@ def force_kernel(has_membrane: bool = True, has_contrast: bool = True, split_fri
             if i >= membrane_first:  # f, torque from membrane_pair_forces and sum_membrane_pair_forces
                 return
         fi, fr, ti = pair_sum(i, x, v, omega, particle_id, pressure_terms, box, coeff, replica_contrast[rep],
-                              membrane_first, coupling, key, index, count)
+                              membrane_first, key, index, count)
         f[i] = fi
         torque[i] = (-0.5 * coeff.spin_coupling) * ti
 

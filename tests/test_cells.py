@@ -10,9 +10,10 @@ from warpdld.builder import build
 from warpdld.kernels.membrane_bounce import MembraneBounce
 from warpdld.kernels.membrane_coupling import (CouplingCoefficients, coupling_force, friction_for_no_slip,
                                                make_coefficients)
-from warpdld.kernels.neighbours import make_box
+from warpdld.kernels.neighbours import Box, box_displacement, make_box
 from warpdld.kernels.pair_random import pair_normals, step_key
-from warpdld.kernels.particle_types import FLUID_INNER, MEMBRANE
+from warpdld.kernels.particle_types import FLUID_INNER, MEMBRANE, is_fluid
+from warpdld.kernels.sdpd_forces import fluid_membrane_force
 from warpdld.scene import load_scene
 from warpdld.simulation import Simulation
 
@@ -143,6 +144,57 @@ def test_membrane_substeps_inside_simulation_step_keep_momentum_and_shape(cell_i
         cells.substeps = 1
 
 
+@wp.kernel
+def _brute_force_coupling(x: wp.array(dtype=wp.vec3), v: wp.array(dtype=wp.vec3), particle_id: wp.array(dtype=wp.int32),
+                          particle_type: wp.array(dtype=wp.int32), pressure_terms: wp.array(dtype=wp.vec2), box: Box,
+                          first: int, n: int, contrast: wp.vec4, coupling: CouplingCoefficients,
+                          step_counter: wp.array(dtype=wp.int32), seed: wp.uint32, out: wp.array(dtype=wp.vec3)):
+    """The coupling force on fluid particle i from every membrane vertex [first, n) (minimum image)."""
+    i = wp.tid()
+    f = wp.vec3()
+    if is_fluid(particle_type[i]):
+        key = step_key(seed, step_counter[0])
+        for j in range(first, n):
+            f += fluid_membrane_force(key, particle_id[i], particle_id[j], box_displacement(x[i] - x[j], box),
+                                      v[i] - v[j], pressure_terms[i][1] < 0.0, contrast, coupling)
+    out[i] = f
+
+
+def test_fluid_side_of_the_coupling_is_every_vertex_pair_and_balances_the_vertex_side(cell_in_box):
+    """The fluid side of the coupling, added after the force pass from the rows that hold membrane
+    entries (``membrane_entries``, counted at the list build), equals a brute-force sum over every
+    vertex of the cell for every fluid particle, and the vertex side is its exact opposite in total."""
+    scene, model, state0, meta = cell_in_box
+    from warpdld.model import State
+    state = State.from_numpy(state0.to_numpy(), "cpu")
+    cells = meta["cells"]
+    sim = Simulation(model, state, meta["params"], device="cpu", seed=5, cells=cells, cell_reorder=False)
+    sim.run(3)
+    nb, first, n = sim.neighbours, sim.membrane_first, model.particle_count
+    index, count = nb.index.numpy(), nb.count.numpy()
+    listed_vertices = np.array([(index[:count[i], i] >= first).sum() for i in range(n)])
+    np.testing.assert_array_equal(nb.membrane_entries.numpy(), listed_vertices)
+    assert 0 < np.count_nonzero(listed_vertices[:first]) < first // 4  # only the particles near the membrane
+
+    sim._compute_forces()
+    total = sim.state.particle_f.numpy().astype(np.float64)
+    wp.launch(sim._force_kernel, n, inputs=sim._force_inputs(first),
+              outputs=[sim.state.particle_f, sim.state.particle_torque], device="cpu")
+    sdpd_only = sim.state.particle_f.numpy().astype(np.float64)
+    reference = wp.zeros(first, dtype=wp.vec3, device="cpu")
+    wp.launch(_brute_force_coupling, first,
+              inputs=[state.particle_x, state.particle_v, model.particle_id, model.particle_type, sim.pressure_terms,
+                      model.box, first, n, wp.vec4(*sim.replica_contrast.numpy()[0]), sim._coupling,
+                      state.step_counter, wp.uint32(int(sim.replica_seed.numpy()[0]))],
+              outputs=[reference], device="cpu")
+    ref = reference.numpy().astype(np.float64)
+    scale = np.abs(ref).max()
+    assert scale > 0
+    np.testing.assert_allclose((total - sdpd_only)[:first], ref, rtol=0, atol=1e-4 * scale)
+    # after the pair passes a vertex holds its coupling force only (the membrane terms come later)
+    np.testing.assert_allclose(total[first:].sum(axis=0), -ref.sum(axis=0), rtol=0, atol=1e-3 * scale)
+
+
 def test_cell_in_fluid_keeps_momentum_fluids_apart_and_membrane_tail_in_place(cell_in_box):
     """60 steps with reordering rebuilds: total momentum is conserved (pair forces antisymmetric,
     membrane forces translation invariant, bounce impulses exact in fixed point), no fluid particle
@@ -228,3 +280,5 @@ def test_coupling_friction_rate_matches_a_sum_over_a_vertex_lattice():
     direct = gamma * np.sum((1.0 - r[inside] / cutoff) ** k * cos2) / mass
     vertex_area = np.sqrt(3) / 2 * a**2
     assert coupling_friction_rate(gamma, vertex_area, mass, cutoff, k) == pytest.approx(direct, rel=0.01)
+
+

@@ -181,7 +181,7 @@ def _launch_pair_passes(sim, density_kernel, force_kernel):
               outputs=out[:2], device=DEVICE)
     wp.launch(force_kernel, n, inputs=[s.particle_x, s.particle_v, s.particle_omega, m.particle_id, m.particle_type,
                                        m.particle_replica, sim.replica_seed, m.replica_active, sim.replica_contrast,
-                                       out[1], m.box, sim.coefficients, sim.membrane_first, sim._coupling,
+                                       out[1], m.box, sim.coefficients, sim.membrane_first,
                                        s.step_counter, nb.index, nb.count], outputs=out[2:], device=DEVICE)
     return [a.numpy() for a in out]
 

@@ -6,7 +6,9 @@ On an H100 (session 24) the force pass took 0.310 ms per step with the paper's c
 in the same DLD cell without it, and the density pass 0.095 against 0.059, on the same particles and
 list lengths (docs/benchmarks.md). Since then the membrane vertices' coupling runs as one thread per
 pair (``membrane_pair_forces``, then ``sum_membrane_pair_forces``) instead of one thread per vertex
-inside the force pass. This times, on the state after ``--warmup`` steps, the scene's own density and
+inside the force pass, and (session 25, after the probe showed the coupling branch inside the pair
+loop costing 0.10 of the pass's 0.30 ms) the fluid side runs after the pass (``fluid_membrane_forces``,
+rows with membrane entries only). This times, on the state after ``--warmup`` steps, the scene's own density and
 force kernels launched over all particles and over the fluid and walls only, the two vertex kernels,
 and the kernels without the membrane branches (``sdpd_kernels(False, ...)``) over the fluid and
 walls, the difference being the cost of the fluid–membrane branch inside the pair loop. Outputs go
@@ -29,7 +31,8 @@ def main(argv=None) -> int:
     args = ap.parse_args(argv)
     wp.config.quiet = True
     from warpdld.builder import build
-    from warpdld.kernels.sdpd_forces import membrane_pair_forces, sdpd_kernels, sum_membrane_pair_forces
+    from warpdld.kernels.sdpd_forces import (fluid_membrane_forces, membrane_pair_forces, sdpd_kernels,
+                                             sum_membrane_pair_forces)
     from warpdld.scene import load_scene
     from warpdld.simulation import Simulation
 
@@ -60,6 +63,10 @@ def main(argv=None) -> int:
         wp.launch(membrane_pair_forces, pairs.shape, inputs=sim._membrane_pair_inputs(), outputs=[pairs],
                   device=args.device)
 
+    def fluid_side():
+        wp.launch(fluid_membrane_forces, first, inputs=sim._fluid_membrane_inputs(), outputs=[force_out[0]],
+                  device=args.device)
+
     def vertex_sums():
         wp.launch(sum_membrane_pair_forces, pairs.shape[1],
                   inputs=[m.particle_replica, m.replica_active, first, nb.count, pairs], outputs=list(force_out),
@@ -73,6 +80,7 @@ def main(argv=None) -> int:
         "force, scene's kernel, all particles": lambda: force(sim._force_kernel, n, first),
         "force, scene's kernel, fluid and walls only": lambda: force(sim._force_kernel, first, first),
         "force, no membrane branch, fluid and walls": lambda: force(plain_force, first, n),
+        "fluid_membrane_forces (fluid side of the coupling)": fluid_side,
         "membrane_pair_forces (one thread per vertex-list entry)": vertex_pairs,
         "sum_membrane_pair_forces": vertex_sums,
     }

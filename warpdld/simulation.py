@@ -10,8 +10,9 @@ present):
 3. rebuild the Verlet list if some particle moved more than skin/2 since the last build
    (reordering the fluid and wall particles into the cell list's cell order first)
 4. density d_i and the EOS terms p_i/d_i², 1/d_i (fluid and walls)
-5. SDPD pair forces and torques (fluid–fluid and fluid–wall pairs) and the fluid–membrane coupling,
-   one gather pass
+5. SDPD pair forces and torques (fluid–fluid and fluid–wall pairs), one gather pass; [the
+   fluid–membrane coupling: its fluid side (rows with membrane entries), its vertex side (one thread
+   per vertex-list entry, then a per-vertex sum in list order)]
 6. [wall forces]; [membrane forces: WLC-POW, bending, area/volume, membrane viscosity]
 7. integrate, second half: v += ½dt a, ω += ½dt N/I
 8. [adapt drive]; [flow samplers]; [move cells whose centre left the box back by a lattice vector];
@@ -38,7 +39,7 @@ from warpdld.kernels import integrate as kint
 from warpdld.kernels import reorder
 from warpdld.kernels.membrane_coupling import make_coefficients
 from warpdld.kernels.neighbours import VerletList, wrapped_copy
-from warpdld.kernels.sdpd_forces import (contrast_row, membrane_pair_forces, sdpd_kernels,
+from warpdld.kernels.sdpd_forces import (contrast_row, fluid_membrane_forces, membrane_pair_forces, sdpd_kernels,
                                          sum_membrane_pair_forces)
 from warpdld.kernels.sdpd_smoothing import KERNEL_KINDS
 from warpdld.model import MODEL_MUTABLE_ARRAYS, MODEL_PARTICLE_ARRAYS, STATE_PARTICLE_ARRAYS, Model, State
@@ -109,7 +110,7 @@ class Simulation:
         # the list and the reordering need every position in the box; unwrapped cells get a copy
         self._x_wrapped = wp.zeros(n, dtype=wp.vec3, device=self.device) if cells is not None else None
         self.neighbours = VerletList(n, model.box, params.cutoff, params.skin, self.device,
-                                     replica_count=model.replica_count)
+                                     replica_count=model.replica_count, membrane_first=self.membrane_first)
         self.pressure_terms = wp.zeros(n, dtype=wp.vec2, device=self.device)
         # per replica: the contrast row (s, √s, C, √C) of the cytosol's pair friction and coupling
         ratios = np.broadcast_to(np.asarray(params.inner_viscosity_ratio if viscosity_ratio is None
@@ -230,6 +231,8 @@ class Simulation:
         wp.launch(self._force_kernel, n, inputs=self._force_inputs(first), outputs=[s.particle_f, s.particle_torque],
                   device=self.device)
         if self._membrane_pairs is not None:
+            wp.launch(fluid_membrane_forces, first, inputs=self._fluid_membrane_inputs(), outputs=[s.particle_f],
+                      device=self.device)
             pairs = self._membrane_pairs
             wp.launch(membrane_pair_forces, pairs.shape, inputs=self._membrane_pair_inputs(),
                       outputs=[pairs], device=self.device)
@@ -251,7 +254,14 @@ class Simulation:
         m, s, nb = self.model, self.state, self.neighbours
         return [s.particle_x, s.particle_v, s.particle_omega, m.particle_id, m.particle_type, m.particle_replica,
                 self.replica_seed, m.replica_active, self.replica_contrast, self.pressure_terms, m.box,
-                self.coefficients, membrane_first, self._coupling, s.step_counter, nb.index, nb.count]
+                self.coefficients, membrane_first, s.step_counter, nb.index, nb.count]
+
+    def _fluid_membrane_inputs(self) -> list:
+        """Launch inputs of ``fluid_membrane_forces`` (the fluid side of the coupling, after the force pass)."""
+        m, s, nb = self.model, self.state, self.neighbours
+        return [s.particle_x, s.particle_v, m.particle_id, m.particle_type, m.particle_replica, self.replica_seed,
+                m.replica_active, self.replica_contrast, self.pressure_terms, m.box, self.membrane_first,
+                self._coupling, s.step_counter, nb.index, nb.count, nb.membrane_entries]
 
     def _membrane_pair_inputs(self) -> list:
         """Launch inputs of ``membrane_pair_forces``: the force pass's arrays less spin and SDPD coefficients."""

@@ -47,13 +47,9 @@ class SplitFrictionSimulation(Simulation):
         else:
             first = False
         density, forces = self._kernels
-        wp.launch(density, n, inputs=[s.particle_x, m.particle_type, m.particle_replica, m.replica_active,
-                                      self._no_wall_pressure, m.box, self.membrane_first, KERNEL_KINDS[p.kernel],
-                                      p.cutoff, self.replica_density_ref, p.p0, p.alpha, p.b, nb.index, nb.count],
+        wp.launch(density, n, inputs=self._density_inputs(self.membrane_first),
                   outputs=[s.particle_density, self.pressure_terms], device=self.device)
-        wp.launch(forces, n, inputs=[s.particle_x, s.particle_v, s.particle_omega, m.particle_id, m.particle_type,
-                                     m.particle_replica, self.replica_seed, m.replica_active, self.replica_contrast,
-                                     self.pressure_terms, m.box, self.coefficients, self.membrane_first, self._coupling, s.step_counter, nb.index, nb.count],
+        wp.launch(forces, n, inputs=self._force_inputs(self.membrane_first),
                   outputs=[s.particle_f, s.particle_torque, self.friction.f_fric, self.friction.torque_fric],
                   device=self.device)
         if not first:
