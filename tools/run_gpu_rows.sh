@@ -6,7 +6,7 @@
 # size, batch = alone bitwise on CUDA (225 s in all on an H100 in session 24).
 #   tools/run_gpu_rows.sh OUT_DIR [OLD_TREE [YARDSTICK]]
 # The time boxes add up to 740 s; go_a.sh cuts the whole at 545 s, so the last rows may not come.
-# OLD_TREE: a snapshot of the old commit (git archive 4f2fb68 | tar -x -C OLD_TREE), run with its
+# OLD_TREE: a snapshot of the old commit (git archive 2fa18c1 | tar -x -C OLD_TREE; its binaries in the cache too, prepare.sh), run with its
 # own tools; YARDSTICK: ../shared/tools/yardstick_sdpd.py (copied where ../shared is not reachable).
 set -u
 out=${1:?usage: tools/run_gpu_rows.sh OUT_DIR [OLD_TREE [YARDSTICK]]}

@@ -1,4 +1,4 @@
-# warm: validation rows at the current time step (issue 15 item 1, 16 item 7), time-boxed, ~540 s
+# warm: validation rows at the current time step (issue 15 item 1, 16 item 7), time-boxed, ~390 s
 source tools/device/env.sh
 nvidia-smi --query-gpu=name --format=csv,noheader; git log --oneline -1
 validate validation.jsonl 30 temperature
@@ -12,6 +12,4 @@ validate_at validation_cal129.jsonl 110 spin viscosity viscosity:seed=22 viscosi
 validate validation.jsonl 30 spin  # at 1.27, beside
 validate validation.jsonl 100 stream-width:row_shift=2.4
 validate validation.jsonl 110 cell-in-fluid
-# 43 strain units at 200/s, 0.215 s of flow: no row came inside 80 s in session 23
-validate validation.jsonl 180 shear-tumbling
 date -u

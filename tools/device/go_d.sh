@@ -1,7 +1,9 @@
-# warm: the cell at rest 1e5 steps, the tank-treading case (issue 16 item 7)
+# warm: the cell in shear (issue 16 item 7), ~560 s
 source tools/device/env.sh
-validate validation2.jsonl 240 cell-at-rest:steps=100000
-# tank-treading at Fischer's 57.1/s over 10 strain units after 2 (0.21 s of flow; the default 26 + 4
-# would take 0.53 s); the shear sweep's rates go one per call (`--shear-rates`): each takes minutes
+# 43 strain units at 200/s, 0.215 s of flow (3.1e5 steps at ~1 870 steps/s): no row inside 80 s
+# (session 23), 150 s (24), 190 s (25)
+validate validation2.jsonl 270 shear-tumbling
+# tank-treading at Fischer's 70/s over 10 strain units after 2 (session 25: 8 + 2 in 48 s, TT, f/γ̇
+# +26 % on Fischer, area 1.1 %); the shear sweep's rates go one per call (`--shear-rates`)
 validate validation2.jsonl 280 shear-tank-treading:strain=10,transient=2
 date -u

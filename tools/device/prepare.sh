@@ -5,19 +5,22 @@
 # yardstick). Run from the repository root after `python3 -m pip install -e ".[test]"`; about 5 min.
 #   bash tools/device/prepare.sh [OLD_COMMIT]
 set -euo pipefail
-# 4f2fb68: the step as timed in session 24 on an H100 (the bounce from the triangles' side); d3f129a
-# (session 23's step) was timed against it then (docs/benchmarks.md)
-old=${1:-4f2fb68}
+# 2fa18c1: the step as timed in session 25 on an H100 (1698 steps/s for the paper's cell; 4f2fb68,
+# session 24's, gave 1528 there: docs/benchmarks.md)
+old=${1:-2fa18c1}
 ver=$(python3 -c 'import importlib.metadata as m; print(m.version("warp-lang"))')
 ../shared/tools/gpu-warp-bundle "$ver" 2>&1 | grep -v WARNING
 # the bundle leaves out Warp's CPU compiler library, but a GPU build still runs CPU kernels (the
 # relaxation of the cell's shape, its time-step bound): .gpu/c carries it (go_0.sh unpacks it)
 mkdir -p .gpu/c
 xz -T0 -6 -c "$(python3 -c 'import os, warp; print(os.path.dirname(warp.__file__))')/bin/warp-clang.so" > .gpu/c/warp-clang.so.xz
-tmp=$(mktemp -d)
-python3 tools/compile_cuda.py --arch 90 --cache "$tmp" 2>&1 | tail -1
-rm -rf .gpu-cache && mv "$tmp" .gpu-cache
 rm -rf .gpu-old && mkdir .gpu-old && git archive "$old" | tar -x -C .gpu-old && rm -rf .gpu-old/docs
 git log --oneline -1 "$old" | cut -c1-60 > .gpu-old/COMMIT
+# the binaries of both trees: compiled on the card, the old tree's modules overran the old-vs-new
+# row's 70 s box and printed nothing (session 25)
+tmp=$(mktemp -d)
+python3 tools/compile_cuda.py --arch 90 --cache "$tmp" 2>&1 | tail -1
+(cd .gpu-old && PYTHONPATH=$PWD python3 tools/compile_cuda.py --arch 90 --cache "$tmp" 2>&1 | tail -1)
+rm -rf .gpu-cache && mv "$tmp" .gpu-cache
 mkdir -p .gpu-extra && cp ../shared/tools/yardstick_sdpd.py .gpu-extra/
 du -sh .gpu/a .gpu/b .gpu/c .gpu-cache .gpu-old .gpu-extra
