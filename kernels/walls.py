@@ -446,6 +446,26 @@ def count_samples(
 
 
 @wp.kernel
+def count_samples_and_flag_updates(
+    step_counter: wp.array(dtype=wp.int32),
+    sample_interval: int,
+    update_interval: int,
+    lateral_interval: int,
+    # outputs
+    samples: wp.array(dtype=wp.int64),
+    update_due: wp.array(dtype=wp.int32),
+    lateral_due: wp.array(dtype=wp.int32),
+):
+    """One thread, first of the controllers' end-of-step launches: count this step's sample (as
+    ``count_samples`` from step 0) and set the flags of the conditional graph nodes that run the
+    window updates (``WallModel.update_drive``): 1 on the steps they are due, else 0."""
+    if is_due(step_counter, sample_interval):
+        samples[0] = samples[0] + wp.int64(1)
+    update_due[0] = wp.where(is_due(step_counter, update_interval), 1, 0)
+    lateral_due[0] = wp.where(is_due(step_counter, lateral_interval), 1, 0)
+
+
+@wp.kernel
 def reset_samples(
     step_counter: wp.array(dtype=wp.int32),
     interval: int,

@@ -152,6 +152,9 @@ class Walls:
         self.layer_density = wp.zeros(rs * b.density_layers, dtype=float, device=dev)
         self.layer_volume = wp.array(self._layer_volumes(), dtype=float, device=dev)
         self.samples = wp.zeros(1, dtype=wp.int64, device=dev)
+        # the flags of the window updates' conditional nodes, set every step (not state: a dict keeps
+        # them out of device_arrays and the checkpoint)
+        self._due = {k: wp.zeros(1, dtype=wp.int32, device=dev) for k in ("update", "lateral")}
         self.reflections = wp.zeros(2, dtype=wp.int64, device=dev)
         self._inside = wp.zeros(1, dtype=wp.int64, device=dev)
         self.drive_sums = wp.zeros((self.replica_count, 4), dtype=wp.int64, device=dev)
@@ -211,16 +214,40 @@ class Walls:
                   outputs=[s.particle_f], device=self.device)
 
     def update_drive(self, sim):
-        """End of the step: sample the bins and the mean velocity, update the adaptive forces and the
-        lateral drive when due."""
+        """End of the step: sample the bins and the mean velocity; update the adaptive forces and the
+        lateral drive when due, each group in a conditional node (``wp.capture_if`` on a flag the
+        first launch sets on the device), so that the steps between updates launch none of the
+        update kernels (five launches of ~7 µs each on an H100, session 25's profile). The sums and
+        the updates touch separate arrays, so the accumulations all come first."""
         m, s, st = sim.model, sim.state, self.settings
         n, dev, counter = m.particle_count, self.device, s.step_counter
         vq, lq = self.velocity_quantum, _LENGTH_QUANTUM
-        wp.launch(kw.count_samples, 1, inputs=[counter, st.sample_interval, 0], outputs=[self.samples], device=dev)
+        wp.launch(kw.count_samples_and_flag_updates, 1,
+                  inputs=[counter, st.sample_interval, st.update_interval, st.lateral_interval],
+                  outputs=[self.samples, self._due["update"], self._due["lateral"]], device=dev)
         wp.launch(kw.accumulate_wall_bins, n,
                   inputs=[s.particle_x, s.particle_v, m.particle_type, m.particle_replica, m.replica_active,
                           self.solids, self.bins, m.box, vq, lq, counter, st.sample_interval],
                   outputs=[self.wall_bin_sums, self.wall_density_counts], device=dev)
+        if st.match_wall_pressure:
+            wp.launch_tiled(kw.accumulate_fluid_pressure, dim=[kw.sum_blocks(n)],
+                            inputs=[sim.pressure_terms, m.particle_type, m.particle_replica, m.replica_active,
+                                    _PRESSURE_QUANTUM, counter, st.sample_interval], outputs=[self.pressure_sums],
+                            block_dim=kw.SUM_BLOCK, device=dev)
+        if self.zero_lateral_flux:
+            wp.launch_tiled(kw.accumulate_replica_velocity, dim=[kw.sum_blocks(n)],
+                            inputs=[s.particle_v, m.particle_type, m.particle_replica, m.replica_active, vq, counter,
+                                    st.sample_interval],
+                            outputs=[self.drive_sums], block_dim=kw.SUM_BLOCK, device=dev)
+        wp.capture_if(self._due["update"], on_true=lambda: self._update_wall_forces(sim))
+        if self.zero_lateral_flux:
+            wp.capture_if(self._due["lateral"], on_true=lambda: self._update_lateral_force(sim))
+
+    def _update_wall_forces(self, sim):
+        """The adaptive density and shear forces and the walls' pressure term from the window's sums
+        (each kernel checks ``is_due`` itself too)."""
+        m, st, dev, counter = sim.model, self.settings, self.device, sim.state.step_counter
+        vq, lq = self.velocity_quantum, _LENGTH_QUANTUM
         rs = self.replica_count * kw.SURFACE_COUNT
         wp.launch(kw.update_density_forces, rs * self.bins.density_layers,
                   inputs=[self.bins, self.layer_volume, self.samples, self.params.number_density,
@@ -232,22 +259,17 @@ class Walls:
                   outputs=[self.wall_bin_sums, self.wall_shear_force], device=dev)
         wp.launch(kw.reset_samples, 1, inputs=[counter, st.update_interval], outputs=[self.samples], device=dev)
         if st.match_wall_pressure:
-            wp.launch_tiled(kw.accumulate_fluid_pressure, dim=[kw.sum_blocks(n)],
-                            inputs=[sim.pressure_terms, m.particle_type, m.particle_replica, m.replica_active,
-                                    _PRESSURE_QUANTUM, counter, st.sample_interval], outputs=[self.pressure_sums],
-                            block_dim=kw.SUM_BLOCK, device=dev)
             wp.launch(kw.update_wall_pressure, self.replica_count,
                       inputs=[_PRESSURE_QUANTUM, m.replica_active, counter, st.update_interval],
                       outputs=[self.pressure_sums, self.wall_pressure_term], device=dev)
-        if self.zero_lateral_flux:
-            wp.launch_tiled(kw.accumulate_replica_velocity, dim=[kw.sum_blocks(n)],
-                            inputs=[s.particle_v, m.particle_type, m.particle_replica, m.replica_active, vq, counter,
-                                    st.sample_interval],
-                            outputs=[self.drive_sums], block_dim=kw.SUM_BLOCK, device=dev)
-            wp.launch(kw.update_lateral_force, self.replica_count,
-                      inputs=[vq, self.lateral_gains, m.replica_active, counter, st.lateral_interval],
-                      outputs=[self.drive_sums, self.drive_integral, self.drive_mean_velocity,
-                               m.replica_body_force], device=dev)
+
+    def _update_lateral_force(self, sim):
+        """PI step of the lateral body force from the window's mean velocity."""
+        wp.launch(kw.update_lateral_force, self.replica_count,
+                  inputs=[self.velocity_quantum, self.lateral_gains, sim.model.replica_active, sim.state.step_counter,
+                          self.settings.lateral_interval],
+                  outputs=[self.drive_sums, self.drive_integral, self.drive_mean_velocity,
+                           sim.model.replica_body_force], device=self.device)
 
     def gap_sampler(self, interval: int, start_step: int = 0, points_across: int = 50, points_height: int = 20,
                     radius: float = 0.0) -> "FlowSampler":
