@@ -72,6 +72,14 @@ def main(argv=None) -> int:
                   inputs=[m.particle_replica, m.replica_active, first, nb.count, pairs], outputs=list(force_out),
                   device=args.device)
 
+    # the list cut to the fluid's longest row: the vertices' longer rows set the capacity (187 against
+    # 110 rows without the cell); a pass that speeds up on it is bound by the list's size, not its work
+    fluid_rows = int(nb.count.numpy()[:first].max())
+    trimmed = wp.array(nb.index.numpy()[:fluid_rows], dtype=wp.int32, device=args.device)
+
+    def on_trimmed(inputs):
+        return inputs[:-2] + [trimmed, inputs[-1]]
+
     plain_density, plain_force = sdpd_kernels(False, sim.has_contrast)
     variants = {
         "density, scene's kernel, all particles": lambda: density(sim._density_kernel, n, first),
@@ -80,6 +88,11 @@ def main(argv=None) -> int:
         "force, scene's kernel, all particles": lambda: force(sim._force_kernel, n, first),
         "force, scene's kernel, fluid and walls only": lambda: force(sim._force_kernel, first, first),
         "force, no membrane branch, fluid and walls": lambda: force(plain_force, first, n),
+        "density, no membrane branch, fluid and walls, list cut to the fluid's rows": lambda: wp.launch(
+            plain_density, first, inputs=on_trimmed(sim._density_inputs(n)), outputs=list(density_out),
+            device=args.device),
+        "force, no membrane branch, fluid and walls, list cut to the fluid's rows": lambda: wp.launch(
+            plain_force, first, inputs=on_trimmed(sim._force_inputs(n)), outputs=list(force_out), device=args.device),
         "fluid_membrane_forces (fluid side of the coupling)": fluid_side,
         "membrane_pair_forces (one thread per vertex-list entry)": vertex_pairs,
         "sum_membrane_pair_forces": vertex_sums,
@@ -94,7 +107,7 @@ def main(argv=None) -> int:
         results = wp.timing_end()
         rows[name] = sum(r.elapsed for r in results) / args.repeat
     print(f"{wp.get_device(args.device).name}, {n} particles ({n - first} membrane vertices), list capacity "
-          f"{nb.index.shape[0]}; command: python3 {' '.join(sys.argv)}")
+          f"{nb.index.shape[0]} (the fluid's longest row {fluid_rows}); command: python3 {' '.join(sys.argv)}")
     print("| launch | ms |\n|---|---|")
     for name, ms in rows.items():
         print(f"| {name} | {ms:.4f} |")
