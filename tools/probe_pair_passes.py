@@ -1,6 +1,7 @@
 """Where the SDPD pair passes of a scene with a cell spend their time (CUDA activity timing).
 
     python3 tools/probe_pair_passes.py scenes/dld_rbc.toml --device cuda:0 [--warmup 60] [--repeat 50]
+    python3 tools/probe_pair_passes.py scenes/dld_flow.toml --device cuda:0   # the same rows without a cell
 
 On an H100 (session 24) the force pass took 0.310 ms per step with the paper's cell against 0.145 ms
 in the same DLD cell without it, and the density pass 0.095 against 0.059, on the same particles and
@@ -11,8 +12,10 @@ loop costing 0.10 of the pass's 0.30 ms) the fluid side runs after the pass (``f
 rows with membrane entries only). This times, on the state after ``--warmup`` steps, the scene's own density and
 force kernels launched over all particles and over the fluid and walls only, the two vertex kernels,
 and the kernels without the membrane branches (``sdpd_kernels(False, ...)``) over the fluid and
-walls, the difference being the cost of the fluid–membrane branch inside the pair loop. Outputs go
-to scratch arrays; the numbers are timings only, not physics. Prints a Markdown table and one JSON
+walls, the difference being the cost of the fluid–membrane branch inside the pair loop. The same rows of the
+flow-only scene (no cell: the coupling's rows are left out) are the baseline measured the same way: in
+session 25 the probe's density pass on the cell scene read 0.079 ms where the step profile read 0.097,
+so only rows of one method compare. Outputs go to scratch arrays; the numbers are timings only, not physics. Prints a Markdown table and one JSON
 line.
 """
 import argparse
@@ -93,10 +96,11 @@ def main(argv=None) -> int:
             device=args.device),
         "force, no membrane branch, fluid and walls, list cut to the fluid's rows": lambda: wp.launch(
             plain_force, first, inputs=on_trimmed(sim._force_inputs(n)), outputs=list(force_out), device=args.device),
-        "fluid_membrane_forces (fluid side of the coupling)": fluid_side,
-        "membrane_pair_forces (one thread per vertex-list entry)": vertex_pairs,
-        "sum_membrane_pair_forces": vertex_sums,
     }
+    if first < n:  # a scene with cells: the coupling's kernels
+        variants.update({"fluid_membrane_forces (fluid side of the coupling)": fluid_side,
+                         "membrane_pair_forces (one thread per vertex-list entry)": vertex_pairs,
+                         "sum_membrane_pair_forces": vertex_sums})
     rows = {}
     for name, launch in variants.items():
         launch()  # load the module outside the timing

@@ -25,7 +25,8 @@ if [ -n "$old" ]; then
 fi
 timeout 40 python3 tools/profile_step.py scenes/dld_rbc.toml --device cuda:0 --warmup 30 --steps 20 2>&1 | quiet | tail -25 | tee "$out/profile_rbc.txt"
 timeout 40 python3 tools/profile_step.py scenes/dld_flow.toml --device cuda:0 --warmup 30 --steps 20 2>&1 | quiet | tail -16 | tee "$out/profile_flow.txt"
-timeout 40 python3 tools/probe_pair_passes.py scenes/dld_rbc.toml --device cuda:0 2>&1 | quiet | tail -9 | tee "$out/probe_pair_passes.txt" | tee -a "$log"
+timeout 40 python3 tools/probe_pair_passes.py scenes/dld_rbc.toml --device cuda:0 2>&1 | quiet | tail -15 | tee "$out/probe_pair_passes.txt" | tee -a "$log"
+timeout 30 python3 tools/probe_pair_passes.py scenes/dld_flow.toml --device cuda:0 2>&1 | quiet | tail -12 | tee "$out/probe_pair_passes_flow.txt" | tee -a "$log"
 timeout 120 python3 tools/bench_batch.py scenes/dld_rbc.toml --device cuda:0 --replicas 1 4 16 64 --seeds 2 --steps 200 --warmup 40 2>&1 | tee "$out/bench_batch.raw" | quiet | tail -9 | tee -a "$log"
 WARPDLD_TEST_DEVICE=cuda:0 timeout 60 python3 -m pytest -q -p no:cacheprovider tests/test_graph_capture.py tests/test_replica_sums.py 2>&1 | tail -2 | tee -a "$log"
 [ -f "$yardstick" ] && timeout 25 python3 "$yardstick" 1000000 list cuda:0 100 2>&1 | tail -3 | tee -a "$log"
