@@ -23,6 +23,8 @@ if [ -n "$old" ]; then
   echo "old tree $old: $(cat "$old/COMMIT" 2>/dev/null)" | tee -a "$log"
   (cd "$old" && PYTHONPATH="${PYTHONPATH%%:*}:$PWD" timeout 70 python3 tools/bench_scene.py scenes/dld_flow.toml scenes/dld_rbc.toml --device cuda:0 --steps 800 --warmup 100 2>&1 | quiet | tail -6) | tee -a "$log"
 fi
+# the Verlet-list skin, a speed choice only (CPU, a box at rest: 0.1 µm 1.23× faster than 0.2)
+timeout 80 python3 tools/bench_scene.py scenes/dld_flow.toml scenes/dld_rbc.toml --device cuda:0 --steps 1200 --warmup 150 --skin 0.1 0.15 2>&1 | quiet | tail -5 | tee "$out/bench_skin.txt" | tee -a "$log"
 timeout 40 python3 tools/profile_step.py scenes/dld_rbc.toml --device cuda:0 --warmup 30 --steps 20 2>&1 | quiet | tail -25 | tee "$out/profile_rbc.txt"
 timeout 40 python3 tools/profile_step.py scenes/dld_flow.toml --device cuda:0 --warmup 30 --steps 20 2>&1 | quiet | tail -16 | tee "$out/profile_flow.txt"
 timeout 40 python3 tools/probe_pair_passes.py scenes/dld_rbc.toml --device cuda:0 2>&1 | quiet | tail -15 | tee "$out/probe_pair_passes.txt" | tee -a "$log"
