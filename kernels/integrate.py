@@ -46,11 +46,17 @@ def integrate_first_half(
     x: wp.array(dtype=wp.vec3),
     v: wp.array(dtype=wp.vec3),
     omega: wp.array(dtype=wp.vec3),
+    x_start: wp.array(dtype=wp.vec3),
 ):
+    """The first half kick and the drift; ``x_start`` [particle_count] gets every position before the
+    drift (the bounce's start points), or is empty (shape 0) where no cell needs them: one store in
+    this pass instead of a copy of the whole array before it."""
     i = wp.tid()
+    xi = x[i]
+    if x_start.shape[0] > 0:
+        x_start[i] = xi
     if particle_type[i] == WALL or replica_active[particle_replica[i]] == 0:
         return
-    xi = x[i]
     fb = body_force(particle_type[i], particle_replica[i], xi[1], box, replica_body_force, replica_body_force_flip)
     vi = v[i] + (0.5 * dt / particle_mass[i]) * (f[i] + fb)
     omega[i] = omega[i] + (0.5 * dt / particle_inertia[i]) * torque[i]

@@ -61,11 +61,10 @@ def step(sim, cells, call_substep=True):
     """Simulation.step's order of the phases that touch the cell (no fluid, no walls)."""
     m, s, p = sim.model, sim.state, sim.params
     n = m.particle_count
-    cells.save_positions(sim)
     wp.launch(kint.integrate_first_half, n,
               inputs=[m.particle_type, m.particle_mass, m.particle_inertia, m.particle_replica, m.replica_active, m.replica_body_force,
                       m.replica_body_force_flip, m.box, s.particle_f, s.particle_torque, p.dt],
-              outputs=[s.particle_x, s.particle_v, s.particle_omega])
+              outputs=[s.particle_x, s.particle_v, s.particle_omega, cells.x_old])
     if call_substep:
         cells.substep(sim)
     cells.bounce_fluid(sim)

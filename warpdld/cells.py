@@ -4,7 +4,8 @@ A cell's vertices are MEMBRANE particles at the tail of the one particle set (``
 cells contiguous), so the fluid's Verlet list holds fluid–membrane pairs too. What this module adds to
 a step (``Simulation.step`` calls it; the order is listed there):
 
-- ``save_positions``: x_old for the bounce (all particles, before the drift);
+- ``x_old``: the positions before the drift, the bounce's start points (all particles), stored by
+  ``Simulation.step``'s first half kick;
 - ``substep`` (right after the first half kick and drift; nothing when ``substeps`` = 1): r-RESPA
   inner steps of the membrane vertices under the membrane forces alone, at h = dt/substeps;
 - ``bounce_fluid``: the per-cell pass (``kernels/membrane_cells.py``: centre, reach, area, volume,
@@ -196,9 +197,6 @@ class CellsInFluid:
         self._substepped = False
 
     # ---- phases of a step (Simulation.step) -----------------------------------------------------
-    def save_positions(self, sim):
-        wp.copy(self.x_old, sim.state.particle_x)
-
     def substep(self, sim):
         """r-RESPA inner loop of the vertices (module docstring): called right after the first half
         kick and drift; their drift x += dt v is replaced by ``substeps`` inner steps of h = dt/n

@@ -3,9 +3,10 @@
 Step order (``Simulation.step``; bracketed phases belong to other modules and run only when
 present):
 
-1. [keep x_old for the bounce]; integrate, first half: v += ½dt a, ω += ½dt N/I, x += dt v (wrap
-   fluid into the box; membrane vertices stay unwrapped); [r-RESPA: the vertices' drift replaced by
-   ``cells.substeps`` inner steps under the membrane forces alone]
+1. integrate, first half: v += ½dt a, ω += ½dt N/I, x += dt v (wrap fluid into the box; membrane
+   vertices stay unwrapped) [with cells, x before the drift kept in x_old by the same pass];
+   [r-RESPA: the vertices' drift replaced by ``cells.substeps`` inner steps under the membrane
+   forces alone]
 2. [reflect fluid and membrane vertices at walls]; [bounce fluid off the moving membrane triangles]
 3. rebuild the Verlet list if some particle moved more than skin/2 since the last build
    (reordering the fluid and wall particles into the cell list's cell order first)
@@ -112,6 +113,7 @@ class Simulation:
         self.neighbours = VerletList(n, model.box, params.cutoff, params.skin, self.device,
                                      replica_count=model.replica_count, membrane_first=self.membrane_first)
         self.pressure_terms = wp.zeros(n, dtype=wp.vec2, device=self.device)
+        self._no_positions = wp.zeros(0, dtype=wp.vec3, device=self.device)
         # per replica: the contrast row (s, √s, C, √C) of the cytosol's pair friction and coupling
         ratios = np.broadcast_to(np.asarray(params.inner_viscosity_ratio if viscosity_ratio is None
                                             else viscosity_ratio, np.float64), (model.replica_count,))
@@ -148,13 +150,13 @@ class Simulation:
         """One time step; the order is the module docstring's."""
         m, s, p = self.model, self.state, self.params
         n = m.particle_count
-        if self.cells is not None:
-            self.cells.save_positions(self)
+        # the cells' bounce starts from the positions before the drift, stored by the same pass
+        x_start = self.cells.x_old if self.cells is not None else self._no_positions
         wp.launch(kint.integrate_first_half, n,
                   inputs=[m.particle_type, m.particle_mass, m.particle_inertia, m.particle_replica,
                           m.replica_active, m.replica_body_force, m.replica_body_force_flip, m.box, s.particle_f,
                           s.particle_torque, p.dt],
-                  outputs=[s.particle_x, s.particle_v, s.particle_omega], device=self.device)
+                  outputs=[s.particle_x, s.particle_v, s.particle_omega, x_start], device=self.device)
         if self.cells is not None:
             self.cells.substep(self)
         if self.walls is not None:
