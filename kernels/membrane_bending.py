@@ -120,16 +120,19 @@ def eval_vertex_curvature(
     cell_moduli: wp.array2d(dtype=Any),
     # outputs
     vertex_curvature: wp.array2d(dtype=Any),
+    vertex_energy: wp.array(dtype=Any),
 ):
-    """vertex_curvature[v] = (dE/dM_v [energy/length], dE/dA_v [energy/length²]) of membrane vertex v
-    = tid at particle_x[vertex_offset + v], the first pass of the bending force."""
+    """vertex_curvature[v] = (dE/dM_v [energy/length], dE/dA_v [energy/length²]), the first pass of the
+    bending force, and vertex_energy[v] = E_v [energy], of membrane vertex v = tid at
+    particle_x[vertex_offset + v]."""
     v = wp.tid()
     c = vertex_cell[v]
-    dm, da, _e = vertex_curvature_terms(particle_x, vertex_offset, v, edge_vertices, edge_wings, tri_vertices,
-                                        vertex_edge_offsets, vertex_edges, vertex_tri_offsets, vertex_tris,
-                                        cell_moduli[c, KAPPA], cell_moduli[c, H0])
+    dm, da, energy = vertex_curvature_terms(particle_x, vertex_offset, v, edge_vertices, edge_wings, tri_vertices,
+                                            vertex_edge_offsets, vertex_edges, vertex_tri_offsets, vertex_tris,
+                                            cell_moduli[c, KAPPA], cell_moduli[c, H0])
     vertex_curvature[v, 0] = dm
     vertex_curvature[v, 1] = da
+    vertex_energy[v] = energy
 
 
 @wp.func
@@ -217,27 +220,3 @@ def bending_vertex_force(
         grad = grad + third * da_v * area_grad
     return -grad
 
-
-@wp.kernel
-def eval_bending_energy(
-    particle_x: wp.array(dtype=Any),
-    vertex_offset: int,
-    edge_vertices: wp.array2d(dtype=wp.int32),
-    edge_wings: wp.array2d(dtype=wp.int32),
-    tri_vertices: wp.array2d(dtype=wp.int32),
-    vertex_edge_offsets: wp.array(dtype=wp.int32),
-    vertex_edges: wp.array(dtype=wp.int32),
-    vertex_tri_offsets: wp.array(dtype=wp.int32),
-    vertex_tris: wp.array(dtype=wp.int32),
-    vertex_cell: wp.array(dtype=wp.int32),
-    cell_moduli: wp.array2d(dtype=Any),
-    # outputs
-    vertex_energy: wp.array(dtype=Any),
-):
-    """Bending energy E_i of membrane vertex tid [energy]."""
-    v = wp.tid()
-    c = vertex_cell[v]
-    _dm, _da, energy = vertex_curvature_terms(particle_x, vertex_offset, v, edge_vertices, edge_wings, tri_vertices,
-                                              vertex_edge_offsets, vertex_edges, vertex_tri_offsets, vertex_tris,
-                                              cell_moduli[c, KAPPA], cell_moduli[c, H0])
-    vertex_energy[v] = energy

@@ -433,6 +433,13 @@ def apply_wall_forces(
     f[i] = f[i] + (fs - wp.dot(fs, n) * n) + density_force[(rep * SURFACE_COUNT + s) * bins.density_layers + k] * n
 
 
+@wp.func
+def count_sample(step_counter: wp.array(dtype=wp.int32), interval: int, start: int, samples: wp.array(dtype=wp.int64)):
+    """samples[0] += 1 on the steps a sample is due, from step ``start`` on."""
+    if is_due(step_counter, interval) and step_counter[0] >= start:
+        samples[0] = samples[0] + wp.int64(1)
+
+
 @wp.kernel
 def count_samples(
     step_counter: wp.array(dtype=wp.int32),
@@ -441,8 +448,7 @@ def count_samples(
     # outputs
     samples: wp.array(dtype=wp.int64),
 ):
-    if is_due(step_counter, interval) and step_counter[0] >= start:
-        samples[0] = samples[0] + wp.int64(1)
+    count_sample(step_counter, interval, start, samples)
 
 
 @wp.kernel
@@ -456,11 +462,10 @@ def count_samples_and_flag_updates(
     update_due: wp.array(dtype=wp.int32),
     lateral_due: wp.array(dtype=wp.int32),
 ):
-    """One thread, first of the controllers' end-of-step launches: count this step's sample (as
-    ``count_samples`` from step 0) and set the flags of the conditional graph nodes that run the
+    """One thread, first of the controllers' end-of-step launches: count this step's sample (from step
+    0) and set the flags of the conditional graph nodes that run the
     window updates (``WallModel.update_drive``): 1 on the steps they are due, else 0."""
-    if is_due(step_counter, sample_interval):
-        samples[0] = samples[0] + wp.int64(1)
+    count_sample(step_counter, sample_interval, 0, samples)
     update_due[0] = wp.where(is_due(step_counter, update_interval), 1, 0)
     lateral_due[0] = wp.where(is_due(step_counter, lateral_interval), 1, 0)
 

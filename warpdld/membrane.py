@@ -346,14 +346,15 @@ class MembraneModel:
 
     def compute_curvature(self, particle_x: wp.array, x_offset: int | None = None):
         """Every vertex's bending factors (dE/dM, dE/dA) into ``vertex_curvature``, the first pass of the
-        bending force (``kernels/membrane_bending.py``); vertex m at particle_x[x_offset + m]."""
+        bending force, and its bending energy into ``vertex_energy`` (``kernels/membrane_bending.py``);
+        vertex m at particle_x[x_offset + m]."""
         from .kernels.membrane_bending import eval_vertex_curvature
         off = self.vertex_offset if x_offset is None else int(x_offset)
         wp.launch(eval_vertex_curvature, self.vertex_count, device=self.device,
                   inputs=[particle_x, off, self.edge_vertices, self.edge_wings, self.tri_vertices,
                           self.vertex_edge_offsets, self.vertex_edges, self.vertex_tri_offsets, self.vertex_tris,
                           self.vertex_cell, self.cell_moduli],
-                  outputs=[self.vertex_curvature])
+                  outputs=[self.vertex_curvature, self.vertex_energy])
 
     def eval_forces(self, particle_x: wp.array, particle_f: wp.array, terms=("wlc", "bending", "area_volume"),
                     measured: bool = False, scale: float = 1.0, viscous=None):
@@ -396,17 +397,12 @@ class MembraneModel:
     def energies(self, particle_x: wp.array) -> dict[str, float]:
         """Total energy of each term over all cells [k_BT]: wlc, bending, area, local_area, volume."""
         from .kernels.membrane_area_volume import eval_cell_constraint_energies, eval_local_area_energy
-        from .kernels.membrane_bending import eval_bending_energy
         from .kernels.membrane_wlc import eval_wlc_energy
         off, dev = self.vertex_offset, self.device
         wp.launch(eval_wlc_energy, self.edge_count, device=dev,
                   inputs=[particle_x, off, self.edge_vertices, self.edge_length0, self.vertex_cell, self.cell_moduli],
                   outputs=[self.edge_energy])
-        wp.launch(eval_bending_energy, self.vertex_count, device=dev,
-                  inputs=[particle_x, off, self.edge_vertices, self.edge_wings, self.tri_vertices,
-                          self.vertex_edge_offsets, self.vertex_edges, self.vertex_tri_offsets, self.vertex_tris,
-                          self.vertex_cell, self.cell_moduli],
-                  outputs=[self.vertex_energy])
+        self.compute_curvature(particle_x)
         wp.launch(eval_local_area_energy, self.tri_count, device=dev,
                   inputs=[particle_x, off, self.tri_vertices, self.tri_area0, self.vertex_cell, self.cell_moduli],
                   outputs=[self.tri_energy])

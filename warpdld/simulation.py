@@ -259,11 +259,9 @@ class Simulation:
                 self.coefficients, membrane_first, s.step_counter, nb.index, nb.count]
 
     def _fluid_membrane_inputs(self) -> list:
-        """Launch inputs of ``fluid_membrane_forces`` (the fluid side of the coupling, after the force pass)."""
-        m, s, nb = self.model, self.state, self.neighbours
-        return [s.particle_x, s.particle_v, m.particle_id, m.particle_type, m.particle_replica, self.replica_seed,
-                m.replica_active, self.replica_contrast, self.pressure_terms, m.box, self.membrane_first,
-                self._coupling, s.step_counter, nb.index, nb.count, nb.membrane_entries]
+        """Launch inputs of ``fluid_membrane_forces`` (the fluid side of the coupling, after the force
+        pass): the vertex side's and the rows' membrane-entry counts."""
+        return self._membrane_pair_inputs() + [self.neighbours.membrane_entries]
 
     def _membrane_pair_inputs(self) -> list:
         """Launch inputs of ``membrane_pair_forces``: the force pass's arrays less spin and SDPD coefficients."""
