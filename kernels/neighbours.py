@@ -239,9 +239,13 @@ def build_verlet_list(
     max_count: wp.array(dtype=wp.int32),
     membrane_entries: wp.array(dtype=wp.int32),
 ):
-    """All j of the same replica with |x_i - image(x_j)| < radius, for every moving particle i;
-    ``membrane_entries[i]``: how many of them are membrane vertices (j >= membrane_first), so that
-    the fluid–membrane coupling visits only the rows that have some (``sdpd_forces.fluid_membrane_forces``).
+    """All j of the same replica with |x_i - image(x_j)| < radius, for every moving particle i, in
+    two parts of its row: the fluid and wall particles (j < membrane_first) from the front,
+    ``index[0 : count[i], i]``, and, for a fluid particle, the membrane vertices from the back,
+    ``index[capacity - 1 - q, i]`` for q < ``membrane_entries[i]``, both in the order found. So the
+    SDPD passes loop over fluid and walls only (no per-entry test, no wasted loads) and the coupling
+    (``sdpd_forces.fluid_membrane_forces``) over the vertices only. A vertex's row lists no vertices:
+    no term reads vertex–vertex pairs (the membrane's own forces come from its mesh).
 
     Each replica has its own grid of cells (``CellList``), so replicas never meet. The query point's
     periodic images that reach the box are enumerated explicitly; for each, the cells overlapping the
@@ -262,6 +266,7 @@ def build_verlet_list(
     r2 = radius * radius
     c = int(0)
     cm = int(0)
+    total = int(0)
     ax = image_range(xi[0], radius, box.lengths[0], box.periodic[0])
     for a in range(ax[0], ax[1] + 1):
         qx = xi[0] - float(a) * box.lengths[0]
@@ -287,17 +292,22 @@ def build_verlet_list(
                                 j = members[m]
                                 if j == i and same_image:
                                     continue
+                                if j >= membrane_first and i >= membrane_first:
+                                    continue
                                 if wp.length_sq(q - x[j]) < r2:
-                                    if c < capacity:
-                                        index[c, i] = j
+                                    if c + cm < capacity:  # the two parts meet when the row is full
                                         if j >= membrane_first:
+                                            index[capacity - 1 - cm, i] = j
                                             cm += 1
-                                    c += 1
-    # an overflowing list keeps its first `capacity` entries (readers never leave the array) and the
-    # overflow is sticky in max_count
-    count[i] = wp.min(c, capacity)
+                                        else:
+                                            index[c, i] = j
+                                            c += 1
+                                    total += 1
+    # an overflowing row keeps the first `capacity` entries found (readers never leave the array) and
+    # the overflow is sticky in max_count
+    count[i] = c
     membrane_entries[i] = cm
-    wp.atomic_max(max_count, 0, c)
+    wp.atomic_max(max_count, 0, total)
 
 
 @wp.func
@@ -556,6 +566,24 @@ class VerletList:
 
     def check_overflow(self) -> bool:
         return int(self.max_count.numpy()[0]) > self.capacity
+
+    def keep_headroom(self, particle_type: wp.array, particle_replica: wp.array = None, fill: float = 0.9,
+                      margin: float = 1.3, extra: int = 16) -> bool:
+        """Host side, between graph launches: once the longest row built since the capacity was set
+        (``max_count``) holds more than ``fill`` × capacity entries, reallocate to ``margin`` × that
+        + ``extra`` and rebuild every replica from its last build's positions (``x_ref``), which gives
+        the same rows in the same order (no row's order depends on the capacity), so a run that grows
+        its list stays identical to one that started with the larger one. A folding membrane
+        lengthens rows slowly (two layers within the cutoff of one particle); this keeps ahead of it.
+        Returns True if it grew (the caller then re-captures its graphs and reallocates what has the
+        capacity's shape). An overflow already happened is not repaired: ask ``check_overflow`` first."""
+        need = int(self.max_count.numpy()[0])
+        if need <= fill * self.capacity:
+            return False
+        self._alloc(int(np.ceil(need * margin)) + extra)
+        self.max_count.zero_()
+        self.build(self.x_ref, particle_type, particle_replica)
+        return True
 
     def flag_if_moved(self, x: wp.array, particle_replica: wp.array = None):
         replica = self.single_replica if particle_replica is None else particle_replica

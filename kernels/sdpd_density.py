@@ -76,10 +76,7 @@ def density_kernel(has_membrane: bool = True, has_contrast: bool = True):
         d = smoothing_w(kind, 0.0, h)
         h2 = h * h
         for k in range(count[i]):
-            j = index[k, i]
-            if wp.static(has_membrane):
-                if j >= membrane_first:
-                    continue
+            j = index[k, i]  # fluid and walls only: the row's vertices are past count[i]
             r2 = wp.length_sq(box_displacement(xi - x[j], box))
             if r2 < h2:
                 d += smoothing_w(kind, wp.sqrt(r2), h)

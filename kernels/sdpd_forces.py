@@ -29,13 +29,14 @@ fluid side to f[i] (rows with membrane entries only), and a membrane vertex's f 
 and ``sum_membrane_pair_forces`` (the column summed in list order).
 Walls (v = 0, ω = 0, d = d0) enter as ordinary neighbours; they get no list, so their f is 0.
 Membrane vertices are the particles from ``membrane_first`` on (a contiguous tail the cell reordering
-leaves in place, so one index compare, no type load, tells them apart): the force pass skips them,
+leaves in place, so one index compare, no type load, tells them apart): a fluid particle's list
+holds them in the back part of its row, which the force pass does not read (``build_verlet_list``);
 fluid–membrane pairs get the dissipative coupling of ``membrane_coupling`` instead of SDPD from
 ``fluid_membrane_forces`` (the fluid side, added to f after the pass) and ``membrane_pair_forces``
 (the vertex side); membrane–membrane and membrane–wall pairs get nothing here (the membrane's own
 forces are the ``membrane_*`` terms).
 
-Specialisation (``sdpd_kernels``): the membrane branches (vertex threads, skipped vertex entries) and the
+Specialisation (``sdpd_kernels``): the membrane branch (vertex threads) and the
 contrast branch (inner–inner pair scale) are compiled in or out by ``wp.static`` flags of a kernel
 factory; ``eval_sdpd_forces`` is the generic kernel (both in). A kernel without them computes the same
 bits as the generic one for a scene without cells (tested): every removed branch is one that such a scene
@@ -96,7 +97,7 @@ def fluid_membrane_force(key: wp.uint32, id_i: int, id_j: int, rij: wp.vec3, vij
 
 
 
-def _pair_sum(has_membrane: bool, has_contrast: bool, split_friction: bool):
+def _pair_sum(has_contrast: bool, split_friction: bool):
     """wp.func: the sums over fluid particle i's list, (conservative [+ friction, noise] force,
     friction + noise force, Σ r × (friction + noise)); with ``split_friction`` False the second is 0
     and the first holds all (the generic kernel's accumulation order)."""
@@ -104,7 +105,7 @@ def _pair_sum(has_membrane: bool, has_contrast: bool, split_friction: bool):
     @wp.func
     def pair_sum(i: int, x: wp.array(dtype=wp.vec3), v: wp.array(dtype=wp.vec3), omega: wp.array(dtype=wp.vec3),
                  particle_id: wp.array(dtype=wp.int32), pressure_terms: wp.array(dtype=wp.vec2), box: Box,
-                 coeff: SDPDCoefficients, contrast: wp.vec4, membrane_first: int, key: wp.uint32, index: wp.array2d(dtype=wp.int32), count: wp.array(dtype=wp.int32)):
+                 coeff: SDPDCoefficients, contrast: wp.vec4, key: wp.uint32, index: wp.array2d(dtype=wp.int32), count: wp.array(dtype=wp.int32)):
         xi = x[i]
         vi = v[i]
         id_i = particle_id[i]
@@ -118,10 +119,7 @@ def _pair_sum(has_membrane: bool, has_contrast: bool, split_friction: bool):
         ti = wp.vec3()
         for k in range(count[i]):
             j = index[k, i]
-            rij = box_displacement(xi - x[j], box)
-            if wp.static(has_membrane):
-                if j >= membrane_first:  # the coupling: fluid_membrane_forces
-                    continue
+            rij = box_displacement(xi - x[j], box)  # j: fluid or wall (the coupling: fluid_membrane_forces)
             r2 = wp.length_sq(rij)
             if r2 >= h2:
                 continue
@@ -174,11 +172,13 @@ def fluid_membrane_forces(
     f: wp.array(dtype=wp.vec3),
 ):
     """f[i] += the coupling forces [k_BT/µm] on fluid particle i (thread i < membrane_first) from the
-    membrane vertices in its list, in list order, after the force pass (which skips those entries).
-    Only rows with ``membrane_entries`` > 0 loop: a few thousand particles near the membranes, so the
-    force pass keeps the register count and occupancy of a scene without cells (session 25's probe:
-    the coupling branch inside its pair loop cost a third of the pass). The vertex side of each pair
-    is ``membrane_pair_forces``: the same pair-symmetric numbers, F_vertex = −F_fluid."""
+    membrane vertices of its row, ``index[capacity - 1 - q, i]`` for q < ``membrane_entries[i]`` (the
+    row's back part, ``neighbours.build_verlet_list``), after the force pass, which reads only the
+    front part. A separate launch keeps the force pass at the register count and occupancy of a scene
+    without cells (session 25's probe: the coupling branch inside its pair loop cost a third of the
+    pass), and the back part lets it read only the vertices (session 26: looping over whole rows to
+    find them cost 0.16 ms, half the force pass). The vertex side of each pair is
+    ``membrane_pair_forces``: the same pair-symmetric numbers, F_vertex = −F_fluid."""
     i = wp.tid()
     if membrane_entries[i] == 0:
         return
@@ -193,11 +193,11 @@ def fluid_membrane_forces(
     inner_i = pressure_terms[i][1] < 0.0
     contrast = replica_contrast[rep]
     fi = wp.vec3()
-    for k in range(count[i]):
-        j = index[k, i]
-        if j >= membrane_first:
-            fi += fluid_membrane_force(key, id_i, particle_id[j], box_displacement(xi - x[j], box_r), vi - v[j],
-                                       inner_i, contrast, coupling)
+    last = index.shape[0] - 1
+    for q in range(membrane_entries[i]):
+        j = index[last - q, i]
+        fi += fluid_membrane_force(key, id_i, particle_id[j], box_displacement(xi - x[j], box_r), vi - v[j],
+                                   inner_i, contrast, coupling)
     f[i] = f[i] + fi
 
 
@@ -234,7 +234,7 @@ def membrane_pair_forces(
     f = wp.vec3()
     if q < count[i]:
         j = index[q, i]
-        if j < membrane_first and is_fluid(particle_type[j]):
+        if is_fluid(particle_type[j]):
             f = fluid_membrane_force(step_key(replica_seed[rep], step_counter[0]), particle_id[i], particle_id[j],
                                      box_displacement(x[i] - x[j], replica_box(box, rep)), v[i] - v[j],
                                      pressure_terms[j][1] < 0.0, replica_contrast[rep], coupling)
@@ -268,12 +268,12 @@ def sum_membrane_pair_forces(
 
 @functools.lru_cache(maxsize=None)
 def force_kernel(has_membrane: bool = True, has_contrast: bool = True, split_friction: bool = False):
-    """The force pass, specialised: ``has_membrane`` False compiles out the skip of membrane vertices
-    as threads and as list entries (the scene has no cell: membrane_first = particle count), ``has_contrast`` False
+    """The force pass, specialised: ``has_membrane`` False compiles out the skip of membrane vertex
+    threads (the scene has no cell: membrane_first = particle count), ``has_contrast`` False
     the inner–inner friction scale (no FLUID_INNER particle). ``split_friction``: the kernel takes two
     more outputs, ``f_fric`` [k_BT/µm] and ``torque_fric`` [k_BT], the friction + noise part (f then
     holds the conservative and coupling forces, torque 0)."""
-    pair_sum = _pair_sum(bool(has_membrane), bool(has_contrast), bool(split_friction))
+    pair_sum = _pair_sum(bool(has_contrast), bool(split_friction))
 
     if split_friction:
         @wp.kernel(module="unique")
@@ -313,7 +313,7 @@ def force_kernel(has_membrane: bool = True, has_contrast: bool = True, split_fri
                     return
             torque[i] = wp.vec3()
             fi, fr, ti = pair_sum(i, x, v, omega, particle_id, pressure_terms, box, coeff, replica_contrast[rep],
-                                  membrane_first, key, index, count)
+                                  key, index, count)
             f[i] = fi
             f_fric[i] = fr
             torque_fric[i] = (-0.5 * coeff.spin_coupling) * ti
@@ -358,7 +358,7 @@ def force_kernel(has_membrane: bool = True, has_contrast: bool = True, split_fri
             if i >= membrane_first:  # f, torque from membrane_pair_forces and sum_membrane_pair_forces
                 return
         fi, fr, ti = pair_sum(i, x, v, omega, particle_id, pressure_terms, box, coeff, replica_contrast[rep],
-                              membrane_first, key, index, count)
+                              key, index, count)
         f[i] = fi
         torque[i] = (-0.5 * coeff.spin_coupling) * ti
 

@@ -62,8 +62,6 @@ def pair_friction_of_field(
     ti = wp.vec3()
     for k in range(count[i]):
         j = index[k, i]
-        if j >= membrane_first:
-            continue
         rij = box_displacement(xi - x[j], box)
         r2 = wp.length_sq(rij)
         if r2 >= h2:

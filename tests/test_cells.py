@@ -161,8 +161,8 @@ def _brute_force_coupling(x: wp.array(dtype=wp.vec3), v: wp.array(dtype=wp.vec3)
 
 
 def test_fluid_side_of_the_coupling_is_every_vertex_pair_and_balances_the_vertex_side(cell_in_box):
-    """The fluid side of the coupling, added after the force pass from the rows that hold membrane
-    entries (``membrane_entries``, counted at the list build), equals a brute-force sum over every
+    """The fluid side of the coupling, added after the force pass from the back parts of the rows
+    (``membrane_entries`` vertices each, ``build_verlet_list``), equals a brute-force sum over every
     vertex of the cell for every fluid particle, and the vertex side is its exact opposite in total."""
     scene, model, state0, meta = cell_in_box
     from warpdld.model import State
@@ -171,10 +171,11 @@ def test_fluid_side_of_the_coupling_is_every_vertex_pair_and_balances_the_vertex
     sim = Simulation(model, state, meta["params"], device="cpu", seed=5, cells=cells, cell_reorder=False)
     sim.run(3)
     nb, first, n = sim.neighbours, sim.membrane_first, model.particle_count
-    index, count = nb.index.numpy(), nb.count.numpy()
-    listed_vertices = np.array([(index[:count[i], i] >= first).sum() for i in range(n)])
-    np.testing.assert_array_equal(nb.membrane_entries.numpy(), listed_vertices)
-    assert 0 < np.count_nonzero(listed_vertices[:first]) < first // 4  # only the particles near the membrane
+    index, count, back = nb.index.numpy(), nb.count.numpy(), nb.membrane_entries.numpy()
+    assert all((index[:count[i], i] < first).all() for i in range(n))  # the front: fluid and walls
+    assert all((index[nb.capacity - back[i]:, i] >= first).all() for i in range(first))  # the back: vertices
+    assert not back[first:].any()  # a vertex lists no vertices
+    assert 0 < np.count_nonzero(back[:first]) < first // 4  # only the particles near the membrane
 
     sim._compute_forces()
     total = sim.state.particle_f.numpy().astype(np.float64)

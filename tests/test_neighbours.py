@@ -179,3 +179,54 @@ def test_build_is_reproducible_and_overflow_is_reported():
     small = nb.VerletList(1200, vl.box, 1.0, 0.2, DEVICE, capacity=8)
     small.build(x, types)  # the in-graph build never grows: the overflow is sticky until asked
     assert small.check_overflow()
+
+
+def _rows(vl):
+    """Per row i: (the front part, the back part in the order found) as lists."""
+    idx, cnt, back = vl.index.numpy(), vl.count.numpy(), vl.membrane_entries.numpy()
+    last = vl.capacity - 1
+    return [(idx[:cnt[i], i].tolist(), [int(idx[last - q, i]) for q in range(back[i])]) for i in range(vl.n)]
+
+
+def test_rows_hold_fluid_in_front_membrane_vertices_at_the_back_and_no_vertex_pairs():
+    """With a membrane tail (particles from ``first`` on), each fluid row's front part holds its
+    fluid neighbours and its back part its vertex neighbours, a vertex row only fluid ones, and the
+    two parts together are the float64 reference's pairs less the vertex–vertex ones."""
+    n, first, L, per, shift, rc = 900, 780, (5.3, 4.9, 4.4), (True, True, True), 1.3, 1.1
+    rng = np.random.default_rng(8)
+    pts = rng.uniform(0, 1, (n, 3)).astype(np.float32) * np.array(L, np.float32)
+    box = nb.make_box(L, per, shift)
+    x = wp.array(pts, dtype=wp.vec3, device=DEVICE)
+    types = wp.full(n, FLUID_OUTER, dtype=wp.int32, device=DEVICE)
+    vl = nb.VerletList(n, box, rc, 0.0, DEVICE, membrane_first=first)
+    vl.fit_capacity(x, types)
+    rows = _rows(vl)
+    assert all(max(front, default=-1) < first for front, _ in rows)
+    assert all(min(back, default=first) >= first for _, back in rows)
+    assert all(not back for _, back in rows[first:])
+    assert sum(len(back) for _, back in rows[:first]) > 0
+    ref, border = _reference_pairs(pts, L, per, shift, rc)
+    both = ref // n >= first
+    both &= ref % n >= first
+    got = np.setdiff1d(_list_pairs(vl), border)
+    assert np.array_equal(got, np.setdiff1d(ref[~both], border))
+
+
+def test_headroom_grows_the_capacity_with_the_same_rows():
+    """``keep_headroom`` reallocates once the longest row passes 90 % of the capacity and rebuilds
+    from the last build's positions: every row, both parts, the same entries in the same order."""
+    n, first = 900, 780
+    rng = np.random.default_rng(9)
+    L = (5.3, 4.9, 4.4)
+    box = nb.make_box(L, (True, True, True), 1.3)
+    x = wp.array(rng.uniform(0, 1, (n, 3)).astype(np.float32) * np.array(L, np.float32), dtype=wp.vec3,
+                 device=DEVICE)
+    types = wp.full(n, FLUID_OUTER, dtype=wp.int32, device=DEVICE)
+    vl = nb.VerletList(n, box, 1.1, 0.2, DEVICE, capacity=8, membrane_first=first)
+    vl.fit_capacity(x, types)
+    before, cap = _rows(vl), vl.capacity  # grown from 8 at margin 1: the longest row fills it
+    assert int(vl.max_count.numpy()[0]) == cap
+    assert vl.keep_headroom(types)
+    assert vl.capacity == int(np.ceil(cap * 1.3)) + 16
+    assert _rows(vl) == before
+    assert not vl.keep_headroom(types) and not vl.check_overflow()

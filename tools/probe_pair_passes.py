@@ -9,11 +9,12 @@ list lengths (docs/benchmarks.md). Since then the membrane vertices' coupling ru
 pair (``membrane_pair_forces``, then ``sum_membrane_pair_forces``) instead of one thread per vertex
 inside the force pass, and (session 25, after the probe showed the coupling branch inside the pair
 loop costing 0.10 of the pass's 0.30 ms) the fluid side runs after the pass (``fluid_membrane_forces``,
-rows with membrane entries only). This times, on the state after ``--warmup`` steps, the scene's own density and
-force kernels launched over all particles and over the fluid and walls only, the two vertex kernels,
-and the kernels without the membrane branches (``sdpd_kernels(False, ...)``) over the fluid and
-walls, the difference being the cost of the fluid–membrane branch inside the pair loop. The same rows of the
-flow-only scene (no cell: the coupling's rows are left out) are the baseline measured the same way: in
+rows with membrane entries only). Session 26: looping over whole rows to find the vertex entries, the fluid side cost 0.16 ms; the
+list now keeps them in the back part of each row (``build_verlet_list``), so the density and force
+passes read fluid and walls only and the fluid side vertices only. This times, on the state after
+``--warmup`` steps, the scene's own density and force kernels launched over all particles and over
+the fluid and walls only, and the three coupling kernels. The same rows of the flow-only scene (no
+cell: the coupling's rows are left out) are the baseline measured the same way: in
 session 25 the probe's density pass on the cell scene read 0.079 ms where the step profile read 0.097,
 so only rows of one method compare. Outputs go to scratch arrays; the numbers are timings only, not physics. Prints a Markdown table and one JSON
 line.
@@ -34,8 +35,7 @@ def main(argv=None) -> int:
     args = ap.parse_args(argv)
     wp.config.quiet = True
     from warpdld.builder import build
-    from warpdld.kernels.sdpd_forces import (fluid_membrane_forces, membrane_pair_forces, sdpd_kernels,
-                                             sum_membrane_pair_forces)
+    from warpdld.kernels.sdpd_forces import fluid_membrane_forces, membrane_pair_forces, sum_membrane_pair_forces
     from warpdld.scene import load_scene
     from warpdld.simulation import Simulation
 
@@ -75,27 +75,12 @@ def main(argv=None) -> int:
                   inputs=[m.particle_replica, m.replica_active, first, nb.count, pairs], outputs=list(force_out),
                   device=args.device)
 
-    # the list cut to the fluid's longest row: the vertices' longer rows set the capacity (187 against
-    # 110 rows without the cell); a pass that speeds up on it is bound by the list's size, not its work
-    fluid_rows = int(nb.count.numpy()[:first].max())
-    trimmed = wp.array(nb.index.numpy()[:fluid_rows], dtype=wp.int32, device=args.device)
-
-    def on_trimmed(inputs):
-        return inputs[:-2] + [trimmed, inputs[-1]]
-
-    plain_density, plain_force = sdpd_kernels(False, sim.has_contrast)
+    count, back = nb.count.numpy(), nb.membrane_entries.numpy()
     variants = {
         "density, scene's kernel, all particles": lambda: density(sim._density_kernel, n, first),
         "density, scene's kernel, fluid and walls only": lambda: density(sim._density_kernel, first, first),
-        "density, no membrane branch, fluid and walls": lambda: density(plain_density, first, n),
         "force, scene's kernel, all particles": lambda: force(sim._force_kernel, n, first),
         "force, scene's kernel, fluid and walls only": lambda: force(sim._force_kernel, first, first),
-        "force, no membrane branch, fluid and walls": lambda: force(plain_force, first, n),
-        "density, no membrane branch, fluid and walls, list cut to the fluid's rows": lambda: wp.launch(
-            plain_density, first, inputs=on_trimmed(sim._density_inputs(n)), outputs=list(density_out),
-            device=args.device),
-        "force, no membrane branch, fluid and walls, list cut to the fluid's rows": lambda: wp.launch(
-            plain_force, first, inputs=on_trimmed(sim._force_inputs(n)), outputs=list(force_out), device=args.device),
     }
     if first < n:  # a scene with cells: the coupling's kernels
         variants.update({"fluid_membrane_forces (fluid side of the coupling)": fluid_side,
@@ -111,7 +96,9 @@ def main(argv=None) -> int:
         results = wp.timing_end()
         rows[name] = sum(r.elapsed for r in results) / args.repeat
     print(f"{wp.get_device(args.device).name}, {n} particles ({n - first} membrane vertices), list capacity "
-          f"{nb.index.shape[0]} (the fluid's longest row {fluid_rows}); command: python3 {' '.join(sys.argv)}")
+          f"{nb.capacity}; the fluid's rows: longest front part (fluid and walls) {int(count[:first].max())}, mean "
+          f"{float(count[:first].mean()):.1f}, longest back part (vertices) {int(back.max())}, "
+          f"{int((back > 0).sum())} rows with one; command: python3 {' '.join(sys.argv)}")
     print("| launch | ms |\n|---|---|")
     for name, ms in rows.items():
         print(f"| {name} | {ms:.4f} |")

@@ -136,8 +136,8 @@ class Simulation:
         self._graph = None
         self.neighbours.flag_all()  # the first reordering and build cover every replica
         self._rebuild()
-        # the capacity is fixed from here on (captured rebuilds cannot grow it): the longest list of
-        # the start × 1.3 + 16 leaves room for density fluctuations and a folding membrane
+        # captured rebuilds cannot grow the capacity: the longest list of the start × 1.3 + 16 leaves
+        # room for density fluctuations, and ``run`` grows it between graph launches as rows lengthen
         self.neighbours.fit_capacity(self._list_positions(), model.particle_type, model.particle_replica,
                                      margin=1.3, extra=16)
         # the membrane vertices' coupling pairs, one column per vertex (kernels/sdpd_forces.py)
@@ -199,6 +199,17 @@ class Simulation:
             raise RuntimeError(
                 f"Verlet list overflow before step {self.state.step}: a list needed "
                 f"{int(self.neighbours.max_count.numpy()[0])} entries, capacity {self.neighbours.capacity}")
+        self._keep_list_headroom()
+
+    def _keep_list_headroom(self):
+        """Grow the list's capacity ahead of its rows (``VerletList.keep_headroom``; the same rows, so
+        bitwise neutral) and what has its shape; the next ``run`` re-captures the graph."""
+        m = self.model
+        if self.neighbours.keep_headroom(m.particle_type, m.particle_replica):
+            if self._membrane_pairs is not None:
+                self._membrane_pairs = wp.zeros((self.neighbours.capacity, self._membrane_pairs.shape[1]),
+                                                dtype=wp.vec3, device=self.device)
+            self._graph = None
 
     @property
     def step_count(self) -> int:
@@ -345,6 +356,7 @@ class Simulation:
         x_ref = self.neighbours.x_ref
         x_ref.assign(d["neighbour_x_ref"])
         self.neighbours.build(x_ref, self.model.particle_type, self.model.particle_replica)
+        self._keep_list_headroom()  # a resumed run's rows may be longer than the builder's
         self._graph = None  # samplers' start steps are launch constants
 
     def state_dict_keys(self) -> list[str]:

@@ -1,4 +1,5 @@
-# warm: the DP/ZZ pair as a batch of 2 (resumes when run again), SIGTERM at ${1:-480} s
+# warm: the DP/ZZ pair as a batch of 2 (resumes when run again, a failed pair too: session 26's list
+# overflow, which the list's headroom now prevents), SIGTERM at ${1:-480} s
 source tools/device/env.sh
 t0=$(date +%s)
 # a later session goes on from the state an earlier one brought back (the machine's disk goes back
@@ -6,7 +7,7 @@ t0=$(date +%s)
 if [ ! -d runs/dpzz ] && ls .gpu-runs/dpzz_state.txz.* > /dev/null 2>&1; then
   cat .gpu-runs/dpzz_state.txz.* | xz -d | tar -x && echo "restored runs/dpzz from .gpu-runs"
 fi
-timeout -s TERM ${1:-480} python3 -m warpdld sweep run tools/device/dpzz.toml --workspace runs/dpzz --device cuda:0 --batch 2 2>&1 | quiet | tail -40
+timeout -s TERM ${1:-480} python3 -m warpdld sweep run tools/device/dpzz.toml --workspace runs/dpzz --device cuda:0 --batch 2 --retry-failed 2>&1 | quiet | tail -40
 sleep 20
 python3 -m warpdld sweep status runs/dpzz | tee $OUT/dpzz_status.txt
 # where each cell is (centroid, mean u along x): a cell that lags or is held shows before its verdict

@@ -100,9 +100,11 @@ def _reference_pairs(x, L, periodic, shift, r):
 
 
 def _list_pairs(vl):
+    """Every listed pair i * n + j, from both parts of each row (fluid and walls at the front,
+    membrane vertices at the back: ``build_verlet_list``)."""
     idx = vl.index.numpy()
-    cnt = np.minimum(vl.count.numpy(), vl.capacity)
-    k = np.arange(vl.capacity)[:, None] < cnt[None, :]
+    q = np.arange(vl.capacity)[:, None]
+    k = (q < vl.count.numpy()[None, :]) | (q >= vl.capacity - vl.membrane_entries.numpy()[None, :])
     i = np.broadcast_to(np.arange(vl.n)[None, :], idx.shape)
     return np.unique(i[k].astype(np.int64) * vl.n + idx[k])
 
