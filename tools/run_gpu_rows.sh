@@ -15,7 +15,7 @@ yardstick=${3:-../shared/tools/yardstick_sdpd.py}
 mkdir -p "$out"
 log=$out/rows.log
 quiet() { grep -v -e "^Module" -e "^Warp" -e "^   "; }
-{ nvidia-smi --query-gpu=name,driver_version --format=csv; date -u; git log --oneline -1 2>/dev/null || cat COMMIT; } | tee "$log"
+{ nvidia-smi --query-gpu=name,driver_version --format=csv; date -u; echo "commit ${WARPDLD_COMMIT:-$(git log --oneline -1 2>/dev/null || cat COMMIT)}"; } | tee "$log"
 timeout 75 python3 tools/bench_scene.py scenes/dld_flow.toml scenes/dld_rbc.toml --device cuda:0 --steps 1200 --warmup 150 > "$out/bench_scene.raw" 2>&1
 echo "kernel modules: $(grep -c '(compiled)' "$out/bench_scene.raw") compiled, $(grep -c '(cached)' "$out/bench_scene.raw") from the cache" | tee -a "$log"
 quiet < "$out/bench_scene.raw" | tail -6 | tee -a "$log"

@@ -4,8 +4,8 @@
         stream-width:row_shift=2.4 stream-width:row_shift=3.6 [--quick]
 
 Each row gets the keys ``device_name`` (e.g. "NVIDIA H100 80GB HBM3"), ``date``, ``command``,
-``case_seconds``, ``warpdld_path`` (the package that ran) and ``commit`` (of the checkout, or None for
-an installed copy) besides the case's own. The checkout this script sits in comes first on the path,
+``case_seconds``, ``warpdld_path`` (the package that ran) and ``commit`` (``$WARPDLD_COMMIT``, else the
+checkout's, or None for an installed copy) besides the case's own. The checkout this script sits in comes first on the path,
 so its code runs, not an older installed copy. A case that raises is recorded as one failed row with the
 error, and the others still run. Exit code: 0 when every row passed, 1 otherwise.
 """
@@ -43,9 +43,10 @@ def provenance() -> dict:
     commit = None
     if not os.path.isfile(os.path.join(root, "pyproject.toml")):  # an installed copy: no commit to name
         return {"warpdld_path": os.path.dirname(os.path.abspath(warpdld.__file__)), "commit": None}
+    commit = os.environ.get("WARPDLD_COMMIT") or None  # a copy whose .git is stale (the GPU machine's) names it
     try:
-        commit = subprocess.run(["git", "-C", root, "rev-parse", "--short", "HEAD"], capture_output=True,
-                                text=True, timeout=10).stdout.strip() or None
+        commit = commit or subprocess.run(["git", "-C", root, "rev-parse", "--short", "HEAD"], capture_output=True,
+                                          text=True, timeout=10).stdout.strip() or None
     except (OSError, subprocess.SubprocessError):
         pass
     if commit is None and os.path.isfile(os.path.join(root, "COMMIT")):
