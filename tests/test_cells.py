@@ -196,6 +196,45 @@ def test_fluid_side_of_the_coupling_is_every_vertex_pair_and_balances_the_vertex
     np.testing.assert_allclose(total[first:].sum(axis=0), -ref.sum(axis=0), rtol=0, atol=1e-3 * scale)
 
 
+def _with_capacity(sim, capacity: int):
+    """``sim`` with its list reallocated to ``capacity`` entries per row and rebuilt at once."""
+    nb = sim.neighbours
+    nb._alloc(capacity)
+    nb.max_count.zero_()
+    nb.build(nb.x_ref, sim.model.particle_type, sim.model.particle_replica)
+    sim._membrane_pairs = wp.zeros((capacity, sim._membrane_pairs.shape[1]), dtype=wp.vec3, device="cpu")
+    sim._graph = None
+
+
+def test_list_grows_ahead_of_its_rows_with_the_same_steps_and_an_overflow_names_the_row(cell_in_box):
+    """A list filled past 90 % grows at the end of ``run`` and the steps after it are bitwise those of
+    a list that was large from the start; a list too short for a row stops the run with the row's
+    particle, type and parts in the message."""
+    scene, model, state0, meta = cell_in_box
+    from warpdld.model import State
+
+    def fresh():  # no reordering: the fixture's model stays as built
+        return Simulation(model, State.from_numpy(state0.to_numpy(), "cpu"), meta["params"], device="cpu", seed=5,
+                          cells=meta["cells"], cell_reorder=False)
+
+    roomy = fresh()
+    tight = fresh()
+    need = int(tight.neighbours.max_count.numpy()[0])
+    _with_capacity(tight, need + 1)
+    tight.run(2)
+    assert tight.neighbours.capacity == int(np.ceil(need * 1.3)) + 16
+    tight.run(2)
+    roomy.run(4)
+    np.testing.assert_array_equal(tight.state.particle_x.numpy(), roomy.state.particle_x.numpy())
+    np.testing.assert_array_equal(tight.state.particle_v.numpy(), roomy.state.particle_v.numpy())
+
+    short = fresh()
+    _with_capacity(short, need // 2)
+    with pytest.raises(RuntimeError, match=r"Verlet list overflow before step 1: .* full rows, the first of "
+                                           r"particle \d+ \((fluid_outer|fluid_inner|membrane)"):
+        short.run(1)
+
+
 def test_cell_in_fluid_keeps_momentum_fluids_apart_and_membrane_tail_in_place(cell_in_box):
     """60 steps with reordering rebuilds: total momentum is conserved (pair forces antisymmetric,
     membrane forces translation invariant, bounce impulses exact in fixed point), no fluid particle
@@ -281,5 +320,3 @@ def test_coupling_friction_rate_matches_a_sum_over_a_vertex_lattice():
     direct = gamma * np.sum((1.0 - r[inside] / cutoff) ** k * cos2) / mass
     vertex_area = np.sqrt(3) / 2 * a**2
     assert coupling_friction_rate(gamma, vertex_area, mass, cutoff, k) == pytest.approx(direct, rel=0.01)
-
-

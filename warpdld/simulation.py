@@ -198,8 +198,24 @@ class Simulation:
         if self.neighbours.check_overflow():
             raise RuntimeError(
                 f"Verlet list overflow before step {self.state.step}: a list needed "
-                f"{int(self.neighbours.max_count.numpy()[0])} entries, capacity {self.neighbours.capacity}")
+                f"{int(self.neighbours.max_count.numpy()[0])} entries, capacity {self.neighbours.capacity}; "
+                + self._full_rows())
         self._keep_list_headroom()
+
+    def _full_rows(self) -> str:
+        """Where the list filled up (host reads, for the overflow's message): how many rows are full,
+        and the first one's particle, type, replica, position and parts (fluid and walls, vertices)."""
+        nb = self.neighbours
+        used = nb.count.numpy() + nb.membrane_entries.numpy()
+        full = np.flatnonzero(used >= nb.capacity)
+        if not len(full):
+            return "no row is full now (the long row was rebuilt since)"
+        i = int(full[0])
+        kind = {0: "fluid_outer", 1: "fluid_inner", 2: "wall", 3: "membrane"}.get(int(self.model.particle_type.numpy()[i]))
+        x = self.state.particle_x.numpy()[i]
+        return (f"{len(full)} full rows, the first of particle {i} ({kind}, replica "
+                f"{int(self.model.particle_replica.numpy()[i])}) at ({x[0]:.2f}, {x[1]:.2f}, {x[2]:.2f}) µm: "
+                f"{int(nb.count.numpy()[i])} fluid and wall entries, {int(nb.membrane_entries.numpy()[i])} vertices")
 
     def _keep_list_headroom(self):
         """Grow the list's capacity ahead of its rows (``VerletList.keep_headroom``; the same rows, so
