@@ -84,6 +84,9 @@ def prerun_steps(scene, report: dict) -> int:
     return scene.flow.prerun_steps or default_prerun_steps(report)
 
 
+CACHE_KEY_SKIN_UM = 0.2
+
+
 def cache_key(scene, params, report: dict) -> tuple[str, dict]:
     """(hex key, the data hashed) of the developed flow of ``scene`` (module docstring)."""
     from .walls import WallSettings
@@ -92,6 +95,9 @@ def cache_key(scene, params, report: dict) -> tuple[str, dict]:
     # the flow-only run has no cytosol: the contrast enters only through dt, which stays in the key, so
     # the points of one Δλ share the pre-run across C (with the "matched" cytosol mass dt does not depend on C)
     params = dataclasses.replace(params, inner_viscosity_ratio=1.0, cytosol_mass=CYTOSOL_MASS)
+    # the Verlet skin is a speed choice (the list is exact within the cutoff at any skin): keyed as the
+    # 0.2 µm of the flows developed before session 26 made 0.1 the default, so they stay valid
+    params = dataclasses.replace(params, skin=CACHE_KEY_SKIN_UM)
     data = {"format": STATE_FORMAT, "geometry": _plain(scene.geometry), "fluid": _plain(scene.fluid),
             "drive": {"drive": f.drive, "body_force_pN": f.body_force_pN, "target_umax_um_s": f.target_umax_um_s,
                       "zero_lateral_flux": f.zero_lateral_flux},

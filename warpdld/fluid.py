@@ -245,7 +245,7 @@ class SDPDParams:
 
 
 def make_params(*, eta: float, sound_speed: float, number_density: float = 9.0, mass: float = 1.0,
-                kT: float = 1.0, cutoff: float = 1.0, skin: float = 0.2, kernel: str = "lucy",
+                kT: float = 1.0, cutoff: float = 1.0, skin: float = 0.1, kernel: str = "lucy",
                 alpha: float = 7.0, background_pressure_ratio: float = BACKGROUND_PRESSURE_RATIO,
                 bulk_viscosity_ratio: float = 2.0 / 3.0, spin: bool = True, thermal_noise: bool = True,
                 friction_courant: float = FRICTION_COURANT, sound_courant: float = 0.25, dt: float | None = None,
@@ -295,7 +295,7 @@ def choose_parameters(number_density: float = 9.0, eta_phys_Pas: float = 1.2e-3,
                       temperature_K: float = 310.0, u_target_um_s: float = 1000.0,
                       length_scale_um: float = 10.0, cutoff_um: float = 1.0, kernel: str = "lucy",
                       alpha: float = 7.0, mach_target: float | None = None, reynolds_target: float | None = None,
-                      mass: float = 1.0, skin_um: float = 0.2, bulk_viscosity_ratio: float = 2.0 / 3.0,
+                      mass: float = 1.0, skin_um: float = 0.1, bulk_viscosity_ratio: float = 2.0 / 3.0,
                       background_pressure_ratio: float = BACKGROUND_PRESSURE_RATIO, spin: bool = True,
                       thermal_noise: bool = True, friction_courant: float = FRICTION_COURANT,
                       friction_scheme: str = FRICTION_SCHEME):

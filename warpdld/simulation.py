@@ -140,6 +140,14 @@ class Simulation:
         # room for density fluctuations, and ``run`` grows it between graph launches as rows lengthen
         self.neighbours.fit_capacity(self._list_positions(), model.particle_type, model.particle_replica,
                                      margin=1.3, extra=16)
+        if cells is not None:
+            # and room for a second membrane layer: a particle where a deformed cell is thin or folded
+            # can have both layers within reach for a few steps, too briefly for ``run``'s headroom
+            # check (the likely cause of session 26's row of 215 entries for one build, against 133 at
+            # rest, 61 of them vertices)
+            layer = int(np.ceil(1.3 * int(self.neighbours.membrane_entries.numpy().max())))
+            self.neighbours.fit_capacity(self._list_positions(), model.particle_type, model.particle_replica,
+                                         margin=1.3, extra=16 + layer)
         # the membrane vertices' coupling pairs, one column per vertex (kernels/sdpd_forces.py)
         self._membrane_pairs = (wp.zeros((self.neighbours.index.shape[0], n - self.membrane_first), dtype=wp.vec3,
                                          device=self.device) if cells is not None else None)
