@@ -310,6 +310,26 @@ def build_verlet_list(
     wp.atomic_max(max_count, 0, total)
 
 
+@wp.kernel
+def flag_coupled_rows(membrane_entries: wp.array(dtype=wp.int32),
+                      # outputs
+                      flag: wp.array(dtype=wp.int32)):
+    """flag[i] = 1 if row i has a back part (membrane vertices), else 0: the counts of the rows'
+    prefix sum (``CellList``'s two-level scan, reused)."""
+    i = wp.tid()
+    flag[i] = wp.where(membrane_entries[i] > 0, 1, 0)
+
+
+@wp.kernel
+def scatter_coupled_rows(flag: wp.array(dtype=wp.int32), start: wp.array(dtype=wp.int32),
+                         # outputs
+                         coupled_rows: wp.array(dtype=wp.int32)):
+    """coupled_rows[0 : start[n]] = the rows with a back part, in increasing index order."""
+    i = wp.tid()
+    if flag[i] == 1:
+        coupled_rows[start[i]] = i
+
+
 @wp.func
 def pair_checksum(j: int) -> wp.int64:
     """Term of a neighbour-id checksum: j² + 7j + 1, so that equal sums of two lists mean equal sets."""
@@ -518,6 +538,14 @@ class VerletList:
         self.replica_flag = wp.zeros(self.replica_count, dtype=wp.int32, device=dev)
         self.build_count = wp.zeros(1, dtype=wp.int32, device=dev)
         self.single_replica = wp.zeros(self.n, dtype=wp.int32, device=dev)
+        # the rows with a back part, compacted at each build (``_compact_coupled_rows``)
+        chunks = (self.n + CellList.CHUNK - 1) // CellList.CHUNK
+        self.coupled_rows = wp.zeros(self.n, dtype=wp.int32, device=dev)
+        self.coupled_start = wp.zeros(self.n + 1, dtype=wp.int32, device=dev)
+        self._coupled_flag = wp.zeros(self.n, dtype=wp.int32, device=dev)
+        self._coupled_fill = wp.zeros(self.n, dtype=wp.int32, device=dev)
+        self._coupled_chunk_sum = wp.zeros(chunks, dtype=wp.int32, device=dev)
+        self._coupled_chunk_start = wp.zeros(chunks, dtype=wp.int32, device=dev)
 
     def _alloc(self, capacity: int):
         self.capacity = int(capacity)
@@ -542,10 +570,27 @@ class VerletList:
                           self.cells.dims, self.cells.cell_start, self.cells.members, self.capacity,
                           self.replica_flag, self.membrane_first],
                   outputs=[self.index, self.count, self.max_count, self.membrane_entries], device=self.device)
+        if self.membrane_first < self.n:
+            self._compact_coupled_rows()
         wp.launch(finish_build, self.n, inputs=[x, replica, self.replica_flag], outputs=[self.x_ref],
                   device=self.device)
         wp.launch(clear_flags, self.replica_count, inputs=[self.replica_flag],
                   outputs=[self.rebuild_flag, self.build_count], device=self.device)
+
+    def _compact_coupled_rows(self):
+        """``coupled_rows[:coupled_start[n]]``: the rows with membrane vertices in increasing order, so
+        that the fluid side of the coupling runs them in consecutive threads (~3 % of the rows of the
+        paper's cell; one thread per particle left most warps with one or two such rows, each as long
+        as its longest). Kernels on preallocated arrays, so it runs inside captured rebuilds."""
+        dev, chunk = self.device, CellList.CHUNK
+        chunks = (self.n + chunk - 1) // chunk
+        wp.launch(flag_coupled_rows, self.n, inputs=[self.membrane_entries], outputs=[self._coupled_flag], device=dev)
+        wp.launch(sum_chunks, chunks, inputs=[self._coupled_flag, chunk], outputs=[self._coupled_chunk_sum], device=dev)
+        wp.launch(scan_chunks, 1, inputs=[self._coupled_chunk_sum], outputs=[self._coupled_chunk_start], device=dev)
+        wp.launch(cell_starts, chunks, inputs=[self._coupled_flag, self._coupled_chunk_start, chunk],
+                  outputs=[self.coupled_start, self._coupled_fill], device=dev)
+        wp.launch(scatter_coupled_rows, self.n, inputs=[self._coupled_flag, self.coupled_start],
+                  outputs=[self.coupled_rows], device=dev)
 
     def flag_all(self):
         """Flag every replica for the next rebuild."""

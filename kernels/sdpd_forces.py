@@ -168,20 +168,23 @@ def fluid_membrane_forces(
     index: wp.array2d(dtype=wp.int32),
     count: wp.array(dtype=wp.int32),
     membrane_entries: wp.array(dtype=wp.int32),
+    coupled_rows: wp.array(dtype=wp.int32),
+    coupled_start: wp.array(dtype=wp.int32),
     # outputs
     f: wp.array(dtype=wp.vec3),
 ):
-    """f[i] += the coupling forces [k_BT/µm] on fluid particle i (thread i < membrane_first) from the
-    membrane vertices of its row, ``index[capacity - 1 - q, i]`` for q < ``membrane_entries[i]`` (the
+    """f[i] += the coupling forces [k_BT/µm] on fluid particle i = coupled_rows[t] (thread t, over the
+    compacted rows with a back part; launch ≥ their count, e.g. membrane_first) from the membrane vertices of its row, ``index[capacity - 1 - q, i]`` for q < ``membrane_entries[i]`` (the
     row's back part, ``neighbours.build_verlet_list``), after the force pass, which reads only the
     front part. A separate launch keeps the force pass at the register count and occupancy of a scene
     without cells (session 25's probe: the coupling branch inside its pair loop cost a third of the
     pass), and the back part lets it read only the vertices (session 26: looping over whole rows to
     find them cost 0.16 ms, half the force pass). The vertex side of each pair is
     ``membrane_pair_forces``: the same pair-symmetric numbers, F_vertex = −F_fluid."""
-    i = wp.tid()
-    if membrane_entries[i] == 0:
+    t = wp.tid()
+    if t >= coupled_start[coupled_start.shape[0] - 1]:
         return
+    i = coupled_rows[t]  # thread t: the t-th row with a back part (``VerletList._compact_coupled_rows``)
     rep = particle_replica[i]
     if replica_active[rep] == 0 or not is_fluid(particle_type[i]):
         return

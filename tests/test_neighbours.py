@@ -190,8 +190,9 @@ def _rows(vl):
 
 def test_rows_hold_fluid_in_front_membrane_vertices_at_the_back_and_no_vertex_pairs():
     """With a membrane tail (particles from ``first`` on), each fluid row's front part holds its
-    fluid neighbours and its back part its vertex neighbours, a vertex row only fluid ones, and the
-    two parts together are the float64 reference's pairs less the vertex–vertex ones."""
+    fluid neighbours and its back part its vertex neighbours, a vertex row only fluid ones, the two
+    parts together are the float64 reference's pairs less the vertex–vertex ones, and the rows with a
+    back part are listed in order in ``coupled_rows``."""
     n, first, L, per, shift, rc = 900, 780, (5.3, 4.9, 4.4), (True, True, True), 1.3, 1.1
     rng = np.random.default_rng(8)
     pts = rng.uniform(0, 1, (n, 3)).astype(np.float32) * np.array(L, np.float32)
@@ -205,6 +206,9 @@ def test_rows_hold_fluid_in_front_membrane_vertices_at_the_back_and_no_vertex_pa
     assert all(min(back, default=first) >= first for _, back in rows)
     assert all(not back for _, back in rows[first:])
     assert sum(len(back) for _, back in rows[:first]) > 0
+    coupled = np.flatnonzero(vl.membrane_entries.numpy() > 0)  # compacted in index order for the coupling
+    assert vl.coupled_start.numpy()[-1] == len(coupled)
+    assert np.array_equal(vl.coupled_rows.numpy()[:len(coupled)], coupled)
     ref, border = _reference_pairs(pts, L, per, shift, rc)
     both = ref // n >= first
     both &= ref % n >= first

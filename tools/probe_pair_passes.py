@@ -9,15 +9,16 @@ list lengths (docs/benchmarks.md). Since then the membrane vertices' coupling ru
 pair (``membrane_pair_forces``, then ``sum_membrane_pair_forces``) instead of one thread per vertex
 inside the force pass, and (session 25, after the probe showed the coupling branch inside the pair
 loop costing 0.10 of the pass's 0.30 ms) the fluid side runs after the pass (``fluid_membrane_forces``,
-rows with membrane entries only). Session 26: looping over whole rows to find the vertex entries, the fluid side cost 0.16 ms; the
-list now keeps them in the back part of each row (``build_verlet_list``), so the density and force
-passes read fluid and walls only and the fluid side vertices only. This times, on the state after
-``--warmup`` steps, the scene's own density and force kernels launched over all particles and over
-the fluid and walls only, and the three coupling kernels. The same rows of the flow-only scene (no
+rows with membrane entries only). Session 26: looping over whole rows to find the vertex
+entries, the fluid side cost 0.16 ms; the list now keeps them in the back part of each row
+(``build_verlet_list``), so the density and force passes read fluid and walls only and the fluid side
+vertices only (0.084 ms), and the rows with vertices are compacted into consecutive threads. This
+times, on the state after ``--warmup`` steps, the scene's own density and force kernels launched over
+all particles and over the fluid and walls only, and the three coupling kernels. The same rows of the flow-only scene (no
 cell: the coupling's rows are left out) are the baseline measured the same way: in
 session 25 the probe's density pass on the cell scene read 0.079 ms where the step profile read 0.097,
-so only rows of one method compare. Outputs go to scratch arrays; the numbers are timings only, not physics. Prints a Markdown table and one JSON
-line.
+so only rows of one method compare. Outputs go to scratch arrays; the numbers are timings only, not
+physics. Prints a Markdown table and one JSON line.
 """
 import argparse
 import json

@@ -296,7 +296,8 @@ class Simulation:
     def _fluid_membrane_inputs(self) -> list:
         """Launch inputs of ``fluid_membrane_forces`` (the fluid side of the coupling, after the force
         pass): the vertex side's and the rows' membrane-entry counts."""
-        return self._membrane_pair_inputs() + [self.neighbours.membrane_entries]
+        nb = self.neighbours
+        return self._membrane_pair_inputs() + [nb.membrane_entries, nb.coupled_rows, nb.coupled_start]
 
     def _membrane_pair_inputs(self) -> list:
         """Launch inputs of ``membrane_pair_forces``: the force pass's arrays less spin and SDPD coefficients."""
