@@ -223,6 +223,7 @@ def test_list_grows_ahead_of_its_rows_with_the_same_steps_and_an_overflow_names_
     _with_capacity(tight, need + 1)
     tight.run(2)
     assert tight.neighbours.capacity == int(np.ceil(need * 1.3)) + 16
+    assert tight.list_growths == [{"step": 2, "capacity_from": need + 1, "capacity_to": tight.neighbours.capacity}]
     tight.run(2)
     roomy.run(4)
     np.testing.assert_array_equal(tight.state.particle_x.numpy(), roomy.state.particle_x.numpy())

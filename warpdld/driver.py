@@ -655,8 +655,11 @@ def _run_job(scene, out_dir, device, resumed, flow_cache, log) -> int:
             while (total is None or sim.step_count < total) and stop.signal is None:
                 s = sim.step_count
                 nxt = min(total or sys.maxsize, (s // interval + 1) * interval, (s // ck_every + 1) * ck_every)
+                grown = len(sim.list_growths)
                 sim.run(nxt - s)
                 s = sim.step_count
+                for growth in sim.list_growths[grown:]:
+                    log({"event": "list_capacity", **growth})
                 reported = s % interval == 0 or s == total
                 if reported:
                     problem = health_problem(sim, cell_radius)

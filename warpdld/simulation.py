@@ -134,6 +134,7 @@ class Simulation:
         self._scratch = {dt: wp.zeros(n, dtype=dt, device=self.device) for dt in (wp.vec3, wp.float32, wp.int32)}
         self._scratch["order"] = wp.zeros(n, dtype=wp.int32, device=self.device)
         self._graph = None
+        self.list_growths: list[dict] = []  # each growth of the list's capacity (``_keep_list_headroom``)
         self.neighbours.flag_all()  # the first reordering and build cover every replica
         self._rebuild()
         # captured rebuilds cannot grow the capacity: the longest list of the start × 1.3 + 16 leaves
@@ -227,9 +228,12 @@ class Simulation:
 
     def _keep_list_headroom(self):
         """Grow the list's capacity ahead of its rows (``VerletList.keep_headroom``; the same rows, so
-        bitwise neutral) and what has its shape; the next ``run`` re-captures the graph."""
-        m = self.model
+        bitwise neutral) and what has its shape, noted in ``list_growths`` (the run job logs each); the
+        next ``run`` re-captures the graph."""
+        m, old = self.model, self.neighbours.capacity
         if self.neighbours.keep_headroom(m.particle_type, m.particle_replica):
+            self.list_growths.append({"step": self.state.step, "capacity_from": old,
+                                      "capacity_to": self.neighbours.capacity})
             if self._membrane_pairs is not None:
                 self._membrane_pairs = wp.zeros((self.neighbours.capacity, self._membrane_pairs.shape[1]),
                                                 dtype=wp.vec3, device=self.device)

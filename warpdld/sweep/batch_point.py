@@ -161,8 +161,12 @@ def run_batch_points(batch_dir: str, point_dirs: list[str], device: str, flow_ca
         start, start_step = time.perf_counter(), sim.step_count
         with _Stop() as stop:
             while not all(finished):
+                grown = len(sim.list_growths)
                 sim.run(interval)
                 s = sim.step_count
+                for growth in sim.list_growths[grown:]:
+                    stage(f"Verlet list capacity {growth['capacity_from']} -> {growth['capacity_to']} "
+                          f"at step {growth['step']}")
                 record(s)
                 for r, (run, d) in enumerate(zip(runs, point_dirs)):
                     if finished[r]:
