@@ -6,7 +6,7 @@
 # size, batch = alone bitwise on CUDA (225 s in all on an H100 in session 24).
 #   tools/run_gpu_rows.sh OUT_DIR [OLD_TREE [YARDSTICK]]
 # The time boxes add up to 740 s; go_a.sh cuts the whole at 545 s, so the last rows may not come.
-# OLD_TREE: a snapshot of the old commit (git archive 2fa18c1 | tar -x -C OLD_TREE; its binaries in the cache too, prepare.sh), run with its
+# OLD_TREE: a snapshot of the old commit (git archive c7c4761 | tar -x -C OLD_TREE; its binaries in the cache too, prepare.sh), run with its
 # own tools; YARDSTICK: ../shared/tools/yardstick_sdpd.py (copied where ../shared is not reachable).
 set -u
 out=${1:?usage: tools/run_gpu_rows.sh OUT_DIR [OLD_TREE [YARDSTICK]]}
@@ -22,9 +22,12 @@ quiet < "$out/bench_scene.raw" | tail -6 | tee -a "$log"
 if [ -n "$old" ]; then
   echo "old tree $old: $(cat "$old/COMMIT" 2>/dev/null)" | tee -a "$log"
   (cd "$old" && PYTHONPATH="${PYTHONPATH%%:*}:$PWD" timeout 70 python3 tools/bench_scene.py scenes/dld_flow.toml scenes/dld_rbc.toml --device cuda:0 --steps 800 --warmup 100 2>&1 | quiet | tail -6) | tee -a "$log"
+  # the old tree at the new default skin (0.1 µm since 974b988; c7c4761's bench_scene has --skin)
+  (cd "$old" && PYTHONPATH="${PYTHONPATH%%:*}:$PWD" timeout 70 python3 tools/bench_scene.py scenes/dld_flow.toml scenes/dld_rbc.toml --device cuda:0 --steps 800 --warmup 100 --skin 0.1 2>&1 | quiet | tail -3) | tee -a "$log"
 fi
-# the Verlet-list skin, a speed choice only (CPU, a box at rest: 0.1 µm 1.23× faster than 0.2)
-timeout 80 python3 tools/bench_scene.py scenes/dld_flow.toml scenes/dld_rbc.toml --device cuda:0 --steps 1200 --warmup 150 --skin 0.1 0.15 2>&1 | quiet | tail -5 | tee "$out/bench_skin.txt" | tee -a "$log"
+# the Verlet-list skin, a speed choice only (session 26, H100: 0.1 µm 1.12× faster than 0.2 on both
+# DLD scenes; 0.1 is the default since)
+timeout 80 python3 tools/bench_scene.py scenes/dld_flow.toml scenes/dld_rbc.toml --device cuda:0 --steps 1200 --warmup 150 --skin 0.2 0.15 0.05 2>&1 | quiet | tail -8 | tee "$out/bench_skin.txt" | tee -a "$log"
 timeout 40 python3 tools/profile_step.py scenes/dld_rbc.toml --device cuda:0 --warmup 30 --steps 20 2>&1 | quiet | tail -25 | tee "$out/profile_rbc.txt"
 timeout 40 python3 tools/profile_step.py scenes/dld_flow.toml --device cuda:0 --warmup 30 --steps 20 2>&1 | quiet | tail -16 | tee "$out/profile_flow.txt"
 timeout 40 python3 tools/probe_pair_passes.py scenes/dld_rbc.toml --device cuda:0 2>&1 | quiet | tail -15 | tee "$out/probe_pair_passes.txt" | tee -a "$log"

@@ -5,9 +5,9 @@
 # yardstick). Run from the repository root after `python3 -m pip install -e ".[test]"`; about 5 min.
 #   bash tools/device/prepare.sh [OLD_COMMIT]
 set -euo pipefail
-# 2fa18c1: the step as timed in session 25 on an H100 (1698 steps/s for the paper's cell; 4f2fb68,
-# session 24's, gave 1528 there: docs/benchmarks.md)
-old=${1:-2fa18c1}
+# c7c4761: the step as timed in session 26 on an H100 (2067 steps/s for the paper's cell at its 0.2 µm
+# skin, 2309 at 0.1; 2fa18c1, session 25's, gave 1699 in the same call: docs/benchmarks.md)
+old=${1:-c7c4761}
 ver=$(python3 -c 'import importlib.metadata as m; print(m.version("warp-lang"))')
 ../shared/tools/gpu-warp-bundle "$ver" 2>&1 | grep -v WARNING
 # the bundle leaves out Warp's CPU compiler library, but a GPU build still runs CPU kernels (the
