@@ -39,6 +39,21 @@ def test_cache_key_follows_the_flow_not_the_cell_or_the_seed():
         assert key_of(**changed) != k, changed
 
 
+def test_cache_key_ignores_the_verlet_skin():
+    """The skin is a speed choice (the list is exact within the cutoff): flows developed at 0.2 µm,
+    the default before session 26, serve runs at today's 0.1 µm."""
+    import dataclasses
+
+    scene = fp.flow_only_scene(scene_from_dict({"geometry": {"kind": "dld", "row_shift_um": 2.4},
+                                                "cells": {"count": 1}, "run": {"steps": 1}}))
+    params, units, report = builder.fluid_parameters(scene)
+    stepped = builder.step_parameters(scene, params, units, report)
+    assert stepped.skin == pytest.approx(0.1)
+    keys = {fp.cache_key(scene, dataclasses.replace(stepped, skin=s), report)[0] for s in (0.05, 0.1, 0.2)}
+    assert len(keys) == 1
+    assert fp.cache_key(scene, dataclasses.replace(stepped, cutoff=1.1), report)[0] not in keys
+
+
 def test_needs_prerun_only_for_a_cell_in_a_body_force_channel():
     def scene(**s):
         return scene_from_dict({"run": {"steps": 1}, **s})
