@@ -582,8 +582,7 @@ class VerletList:
         that the fluid side of the coupling runs them in consecutive threads (~3 % of the rows of the
         paper's cell; one thread per particle left most warps with one or two such rows, each as long
         as its longest). Kernels on preallocated arrays, so it runs inside captured rebuilds."""
-        dev, chunk = self.device, CellList.CHUNK
-        chunks = (self.n + chunk - 1) // chunk
+        dev, chunk, chunks = self.device, CellList.CHUNK, self._coupled_chunk_sum.shape[0]
         wp.launch(flag_coupled_rows, self.n, inputs=[self.membrane_entries], outputs=[self._coupled_flag], device=dev)
         wp.launch(sum_chunks, chunks, inputs=[self._coupled_flag, chunk], outputs=[self._coupled_chunk_sum], device=dev)
         wp.launch(scan_chunks, 1, inputs=[self._coupled_chunk_sum], outputs=[self._coupled_chunk_start], device=dev)

@@ -202,7 +202,7 @@ def _with_capacity(sim, capacity: int):
     nb._alloc(capacity)
     nb.max_count.zero_()
     nb.build(nb.x_ref, sim.model.particle_type, sim.model.particle_replica)
-    sim._membrane_pairs = wp.zeros((capacity, sim._membrane_pairs.shape[1]), dtype=wp.vec3, device="cpu")
+    sim._membrane_pairs = sim._allocate_membrane_pairs()
     sim._graph = None
 
 

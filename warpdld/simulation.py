@@ -40,6 +40,7 @@ from warpdld.kernels import integrate as kint
 from warpdld.kernels import reorder
 from warpdld.kernels.membrane_coupling import make_coefficients
 from warpdld.kernels.neighbours import VerletList, wrapped_copy
+from warpdld.kernels.particle_types import NAMES as TYPE_NAMES
 from warpdld.kernels.sdpd_forces import (contrast_row, fluid_membrane_forces, membrane_pair_forces, sdpd_kernels,
                                          sum_membrane_pair_forces)
 from warpdld.kernels.sdpd_smoothing import KERNEL_KINDS
@@ -149,9 +150,7 @@ class Simulation:
             layer = int(np.ceil(1.3 * int(self.neighbours.membrane_entries.numpy().max())))
             self.neighbours.fit_capacity(self._list_positions(), model.particle_type, model.particle_replica,
                                          margin=1.3, extra=16 + layer)
-        # the membrane vertices' coupling pairs, one column per vertex (kernels/sdpd_forces.py)
-        self._membrane_pairs = (wp.zeros((self.neighbours.index.shape[0], n - self.membrane_first), dtype=wp.vec3,
-                                         device=self.device) if cells is not None else None)
+        self._membrane_pairs = self._allocate_membrane_pairs() if cells is not None else None
         self._initial_forces()
 
     # ---- the step -------------------------------------------------------------------------------
@@ -215,16 +214,16 @@ class Simulation:
         """Where the list filled up (host reads, for the overflow's message): how many rows are full,
         and the first one's particle, type, replica, position and parts (fluid and walls, vertices)."""
         nb = self.neighbours
-        used = nb.count.numpy() + nb.membrane_entries.numpy()
-        full = np.flatnonzero(used >= nb.capacity)
+        front, back = nb.count.numpy(), nb.membrane_entries.numpy()
+        full = np.flatnonzero(front + back >= nb.capacity)
         if not len(full):
             return "no row is full now (the long row was rebuilt since)"
         i = int(full[0])
-        kind = {0: "fluid_outer", 1: "fluid_inner", 2: "wall", 3: "membrane"}.get(int(self.model.particle_type.numpy()[i]))
+        kind = TYPE_NAMES.get(int(self.model.particle_type.numpy()[i]))
         x = self.state.particle_x.numpy()[i]
         return (f"{len(full)} full rows, the first of particle {i} ({kind}, replica "
                 f"{int(self.model.particle_replica.numpy()[i])}) at ({x[0]:.2f}, {x[1]:.2f}, {x[2]:.2f}) µm: "
-                f"{int(nb.count.numpy()[i])} fluid and wall entries, {int(nb.membrane_entries.numpy()[i])} vertices")
+                f"{int(front[i])} fluid and wall entries, {int(back[i])} vertices")
 
     def _keep_list_headroom(self):
         """Grow the list's capacity ahead of its rows (``VerletList.keep_headroom``; the same rows, so
@@ -235,9 +234,14 @@ class Simulation:
             self.list_growths.append({"step": self.state.step, "capacity_from": old,
                                       "capacity_to": self.neighbours.capacity})
             if self._membrane_pairs is not None:
-                self._membrane_pairs = wp.zeros((self.neighbours.capacity, self._membrane_pairs.shape[1]),
-                                                dtype=wp.vec3, device=self.device)
+                self._membrane_pairs = self._allocate_membrane_pairs()
             self._graph = None
+
+    def _allocate_membrane_pairs(self) -> wp.array:
+        """The membrane vertices' coupling pairs [capacity, vertices] (kernels/sdpd_forces.py), one
+        column per vertex, one row per list slot."""
+        return wp.zeros((self.neighbours.capacity, self.model.particle_count - self.membrane_first), dtype=wp.vec3,
+                        device=self.device)
 
     @property
     def step_count(self) -> int:
